@@ -1,0 +1,154 @@
+"""The symbolic single-support model of the five-link biped (thesis §2.4.1, eqs. 2.6-2.19).
+
+Everything is derived with CasADi's algorithmic differentiation from the kinetic
+and potential energy (eqs. 2.7-2.13); no matrix of the thesis is typed in.  The
+model is exposed as named ``casadi.Function`` attributes, in relative angles
+q = (q0..q4) unless the name says ``theta``:
+
+    D(q) ddq + h(q, dq) + G(q) = tau                                   (2.19)
+
+where ``h`` is the vector h_q(q, dq) dq and ``tau`` the generalised forces conjugate
+to q (tau0 ankle, tau1 stance knee, tau2 stance hip, tau3 swing hip, tau4 swing
+knee).  In absolute angles the same torques are T_theta = N^T tau (q = N theta).
+"""
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from .impact import build_impact_functions
+from .kinematics import (M_REL, N_REL, POINT_NAMES, RELABEL, body_geometry, centre_of_mass,
+                         kinetic_energy, lagrangian_terms, potential_energy)
+from .params import BipedParams
+
+#: Thesis initial posture of ch. 5 (rad), zero velocity.
+THESIS_INITIAL_POSTURE = (-0.1642, 0.1, -0.2642, -0.1642, 0.1)
+
+
+class BipedModel:
+    """Named CasADi Functions of the five-link biped for one set of parameters.
+
+    Built once (in well under a second); every attribute below is a
+    ``casadi.Function`` with named inputs and outputs:
+
+    single support, relative angles
+        ``mass_matrix(q) -> D``, ``bias(q, dq) -> h``, ``gravity(q) -> G``,
+        ``forward_dynamics(q, dq, tau) -> ddq``, ``inverse_dynamics(q, dq, ddq) -> tau``,
+        ``dynamics_residual(q, dq, ddq, tau) -> r`` (D ddq + h + G - tau),
+        ``energy(q, dq) -> V``, ``kinetic_energy(q, dq) -> K``, ``potential_energy(q) -> P``,
+        ``swing_foot(q) -> p``, ``swing_foot_velocity(q, dq) -> v``,
+        ``joint_positions(q) -> P`` (2 x 6: stance foot, stance knee, hip, torso top,
+        swing knee, swing foot), ``com(q) -> c``, ``com_velocity(q, dq) -> v``,
+        ``torso_com(q) -> c``, ``stance_force(q, dq, ddq) -> F``;
+    absolute angles (eq. 2.15)
+        ``mass_matrix_theta(theta) -> D``, ``bias_theta(theta, dtheta) -> h``,
+        ``gravity_theta(theta) -> G``, ``q_to_theta(q) -> theta``, ``theta_to_q(theta) -> q``;
+    impact and support exchange (:mod:`gaitopt.impact`)
+        ``impact(q, dq_minus) -> dq_plus``, ``impact_impulse(q, dq_minus) -> F``,
+        ``impact_check(q, dq_minus) -> (impulse_normal, old_stance_foot_vy, friction_ratio)``,
+        ``relabel(q, dq) -> (q, dq)``, ``transition(q, dq_minus) -> (q_plus, dq_plus)``,
+        ``flight_mass_matrix(theta_a) -> D_a``, ``flight_contact_jacobian(theta_a) -> J_a``.
+    """
+
+    def __init__(self, params: BipedParams | None = None):
+        t0 = time.perf_counter()
+        self.params = params if params is not None else BipedParams.thesis()
+        p = self.params
+        self.M = M_REL.copy()       # theta = M q
+        self.N = N_REL.copy()       # q = N theta
+        self.R = RELABEL.copy()
+
+        # ---- absolute angles (eq. 2.15)
+        th = ca.SX.sym("theta", 5)
+        dth = ca.SX.sym("dtheta", 5)
+        geo_t = body_geometry(th, p)
+        K_t = kinetic_energy(geo_t.coms, th, dth, dth, p)
+        P_t = potential_energy(geo_t.coms, p)
+        D_t, h_t, G_t = lagrangian_terms(K_t, P_t, th, dth)
+        self.mass_matrix_theta = ca.Function("mass_matrix_theta", [th], [D_t], ["theta"], ["D"])
+        self.bias_theta = ca.Function("bias_theta", [th, dth], [h_t], ["theta", "dtheta"], ["h"])
+        self.gravity_theta = ca.Function("gravity_theta", [th], [G_t], ["theta"], ["G"])
+
+        # ---- relative angles (eq. 2.19): the energies in q, differentiated again
+        q = ca.SX.sym("q", 5)
+        dq = ca.SX.sym("dq", 5)
+        ddq = ca.SX.sym("ddq", 5)
+        tau = ca.SX.sym("tau", 5)
+        Mdm = ca.DM(self.M)
+        theta_q = ca.mtimes(Mdm, q)
+        dtheta_q = ca.mtimes(Mdm, dq)
+        geo = body_geometry(theta_q, p)
+        K = kinetic_energy(geo.coms, q, dq, dtheta_q, p)
+        P = potential_energy(geo.coms, p)
+        D, h, G = lagrangian_terms(K, P, q, dq)
+        self.q_to_theta = ca.Function("q_to_theta", [q], [theta_q], ["q"], ["theta"])
+        self.theta_to_q = ca.Function("theta_to_q", [th], [ca.mtimes(ca.DM(self.N), th)],
+                                      ["theta"], ["q"])
+        self.mass_matrix = ca.Function("mass_matrix", [q], [D], ["q"], ["D"])
+        self.bias = ca.Function("bias", [q, dq], [h], ["q", "dq"], ["h"])
+        self.gravity = ca.Function("gravity", [q], [G], ["q"], ["G"])
+        ddq_fd = ca.solve(D, tau - h - G)
+        self.forward_dynamics = ca.Function("forward_dynamics", [q, dq, tau], [ddq_fd],
+                                            ["q", "dq", "tau"], ["ddq"])
+        tau_id = ca.mtimes(D, ddq) + h + G
+        self.inverse_dynamics = ca.Function("inverse_dynamics", [q, dq, ddq], [tau_id],
+                                            ["q", "dq", "ddq"], ["tau"])
+        self.dynamics_residual = ca.Function("dynamics_residual", [q, dq, ddq, tau],
+                                             [tau_id - tau], ["q", "dq", "ddq", "tau"], ["r"])
+        self.kinetic_energy = ca.Function("kinetic_energy", [q, dq], [K], ["q", "dq"], ["K"])
+        self.potential_energy = ca.Function("potential_energy", [q], [P], ["q"], ["P"])
+        self.energy = ca.Function("energy", [q, dq], [K + P], ["q", "dq"], ["V"])
+
+        foot = geo.points[5]
+        self.swing_foot = ca.Function("swing_foot", [q], [foot], ["q"], ["p"])
+        self.swing_foot_velocity = ca.Function("swing_foot_velocity", [q, dq],
+                                               [ca.jtimes(foot, q, dq)], ["q", "dq"], ["v"])
+        self.joint_positions = ca.Function("joint_positions", [q], [ca.horzcat(*geo.points)],
+                                           ["q"], ["P"])
+        com = centre_of_mass(geo.coms, p)
+        com_v = ca.jtimes(com, q, dq)
+        com_a = ca.jtimes(com_v, q, dq) + ca.jtimes(com_v, dq, ddq)
+        self.com = ca.Function("com", [q], [com], ["q"], ["c"])
+        self.com_velocity = ca.Function("com_velocity", [q, dq], [com_v], ["q", "dq"], ["v"])
+        self.torso_com = ca.Function("torso_com", [q], [geo.coms[2]], ["q"], ["c"])
+        # Ground reaction at the stance foot: F = m_total (a_com + g e_y) (Newton for the body).
+        grf = p.total_mass * (com_a + ca.vertcat(0, p.g))
+        self.stance_force = ca.Function("stance_force", [q, dq, ddq], [grf],
+                                        ["q", "dq", "ddq"], ["F"])
+
+        # ---- impact and support exchange (eqs. 2.28-2.47)
+        for name, fn in build_impact_functions(p, self.M).items():
+            setattr(self, name, fn)
+
+        self.point_names = POINT_NAMES
+        self.build_time_s = time.perf_counter() - t0
+
+    # -------------------------------------------------------------- numerics
+    def functions(self) -> dict[str, ca.Function]:
+        """All named Functions of the model, by name."""
+        return {k: v for k, v in vars(self).items() if isinstance(v, ca.Function)}
+
+    def swing_foot_height(self, q) -> float:
+        """Swing-foot height y_e [m] at posture ``q`` (numeric convenience)."""
+        return float(self.swing_foot(np.asarray(q, float))[1])
+
+    def summary(self, q=THESIS_INITIAL_POSTURE, dq=None) -> dict:
+        """The numbers ``gaitopt model`` prints, as a dictionary."""
+        q = np.asarray(q, float)
+        dq = np.zeros(5) if dq is None else np.asarray(dq, float)
+        D = np.array(self.mass_matrix(q))
+        p = self.params
+        foot = np.array(self.swing_foot(q)).ravel()
+        return {
+            "masses_kg": list(p.m),
+            "total_mass_kg": p.total_mass,
+            "leg_length_m": p.leg_length,
+            "q": q.tolist(),
+            "energy_J": float(self.energy(q, dq)),
+            "potential_energy_J": float(self.potential_energy(q)),
+            "swing_foot_m": foot.tolist(),
+            "mass_matrix_condition_number": float(np.linalg.cond(D)),
+            "build_time_s": self.build_time_s,
+        }
