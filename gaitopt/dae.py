@@ -1,0 +1,427 @@
+"""Gait design by the constraint-function DAE (thesis ch. 3, §5.2), integrated with IDAS.
+
+Semi-explicit DAE: differential states x = (q, dq), algebraic states z = ddq,
+
+    q' = dq,   dq' = ddq,   0 = r(q, dq, ddq)      (r: the stabilised S1..S5 rows)
+
+integrated by SUNDIALS IDAS through ``casadi.integrator('idas')`` over output
+intervals (default 2 ms).  Along the solution gaitopt watches
+
+* the swing-leg singularity measure m (``GaitConstraints.swing_monitor``): the
+  constant-energy row S5 and the S4 row become parallel in (ddq3, ddq4) at an
+  *impasse point*, where the solution ceases to exist.  At rest the S5 row is zero
+  (∂V/∂dq = D dq), so the DAE is singular there as well.  The crossing of
+  |m| = ``monitor_threshold`` is located by root finding on the output interval,
+  then an **energy injection** is applied: a velocity jump of the swing leg along the
+  one direction that leaves S1'..S4' unchanged, of a size set by the policy.
+  IDAS is then restarted from the new, consistent state (z from the linear system);
+* heel strike: swing-foot height y_e = 0 while descending, after the foot has lifted,
+  with x_e > 0 — located to 1e-10 s;
+* swing-knee hyperextension (q4 < 0), a foot that scuffs the ground behind the
+  stance foot, and a time limit: the step stops cleanly with a reason.
+
+Policies for injections (``InjectionPolicy.policy``):
+``restore_monitor`` (jump until |m| = ``monitor_target``: the least jump that buys
+a set distance from the singular set), ``fixed_energy`` (each jump adds ``energy``
+J), ``none`` (stop at the first impasse and report it).  The start from rest always
+needs ``start_energy`` J: at dq = c·δ the monitor does not depend on c, so no
+singularity measure can choose the amount.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .errors import SpecError
+from .gait import Gait, HeelStrike, Injection
+from .gaitfuncs import GaitConstraints, GaitDesign
+from .impact import impact_is_physical
+from .model import BipedModel
+
+log = logging.getLogger(__name__)
+
+POLICIES = ("restore_monitor", "fixed_energy", "none")
+
+
+@dataclass(frozen=True)
+class InjectionPolicy:
+    """How energy is put in at the start of the step and at impasse points.
+
+    Attributes:
+        policy: ``restore_monitor`` | ``fixed_energy`` | ``none``.
+        start_energy: energy given to the swing leg at the start from rest [J], > 0.
+        monitor_threshold: |m| below which an impasse is declared, in (0, 1).
+        monitor_target: |m| after a ``restore_monitor`` jump, in (threshold, 1).
+        energy: energy of each ``fixed_energy`` jump [J], > 0.
+        max_injections: stop after this many mid-step injections.
+    """
+
+    policy: str = "restore_monitor"
+    start_energy: float = 8.0
+    monitor_threshold: float = 0.1
+    monitor_target: float = 0.15
+    energy: float = 1.0
+    max_injections: int = 200
+
+    def __post_init__(self) -> None:
+        if self.policy not in POLICIES:
+            raise SpecError(f"unknown policy '{self.policy}'; expected one of "
+                            f"{', '.join(POLICIES)}", key="injection.policy")
+        if not self.start_energy > 0:
+            raise SpecError(f"{self.start_energy} J is not allowed; must be > 0 (the DAE is "
+                            "singular at rest)", key="injection.start_energy")
+        if not 0 < self.monitor_threshold < 1:
+            raise SpecError("must lie in (0, 1)", key="injection.monitor_threshold")
+        if not self.monitor_threshold < self.monitor_target < 1:
+            raise SpecError("must lie in (monitor_threshold, 1)", key="injection.monitor_target")
+        if not self.energy > 0:
+            raise SpecError(f"{self.energy} J is not allowed; must be > 0", key="injection.energy")
+        if not (isinstance(self.max_injections, int) and self.max_injections >= 0):
+            raise SpecError("must be a whole number >= 0", key="injection.max_injections")
+
+
+@dataclass(frozen=True)
+class IntegratorSettings:
+    """IDAS settings and stopping limits.
+
+    Attributes:
+        abstol, reltol: IDAS tolerances (> 0).
+        output_step: output (and event-check) interval [s], > 0.
+        max_time: stop without heel strike after this time [s], > output_step.
+        event_tol: time tolerance of heel-strike and knee event location [s].
+        impasse_tol: tolerance on the monitor at a located impasse (|m| - threshold).
+        lift_height: the foot counts as lifted once this far above its start height [m].
+        min_hip_height: stop ("collapse") when the hip drops below this height [m].
+        max_foot_height: stop ("swing leg flung up") when the swing foot rises above [m].
+        max_energy_input: stop when the injected energy exceeds this [J].
+    """
+
+    abstol: float = 1e-10
+    reltol: float = 1e-10
+    output_step: float = 0.002
+    max_time: float = 1.5
+    event_tol: float = 1e-10
+    impasse_tol: float = 1e-3
+    lift_height: float = 1e-4
+    min_hip_height: float = 0.4
+    max_foot_height: float = 0.3
+    max_energy_input: float = 200.0
+
+    def __post_init__(self) -> None:
+        for k in ("abstol", "reltol", "output_step", "event_tol", "impasse_tol"):
+            if not getattr(self, k) > 0:
+                raise SpecError("must be > 0", key=f"integrator.{k}")
+        if not self.max_time > self.output_step:
+            raise SpecError("must be > output_step", key="integrator.max_time")
+
+
+class _StepFailed(Exception):
+    pass
+
+
+class GaitDesigner:
+    """Designs one step from the constraint functions; build once, call :meth:`design` often."""
+
+    def __init__(self, model: BipedModel, design: GaitDesign,
+                 settings: IntegratorSettings | None = None):
+        self.model = model
+        self.gait_design = design
+        self.settings = settings or IntegratorSettings()
+        self.gc = GaitConstraints(model, design)
+        # IDAS is restarted at every output interval and after every injection.  To start
+        # each run from an exactly consistent point without IDACalcIC (whose line search
+        # fails on near-singular but consistent states), integrate the deviation
+        #     x(s) = x0 + s h f0 + y(s),   s in [0, 1],   f0 = (dq0, ddq0),
+        # so y(0) = 0 and y'(0) = 0 are consistent by construction.
+        y = ca.SX.sym("y", 10)
+        z = ca.SX.sym("z", 5)
+        tau_s = ca.SX.sym("s")
+        h = ca.SX.sym("h")
+        x0 = ca.SX.sym("x0", 10)
+        f0 = ca.SX.sym("f0", 10)
+        x = x0 + tau_s * h * f0 + y
+        dae = {"t": tau_s, "x": y, "z": z, "p": ca.vertcat(h, x0, f0),
+               "ode": h * (ca.vertcat(x[5:], z) - f0),
+               "alg": self.gc.residual(x[:5], x[5:], z)}
+        s = self.settings
+        self._step = ca.integrator("gait_dae_step", "idas", dae, 0.0, 1.0,
+                                   {"abstol": s.abstol, "reltol": s.reltol,
+                                    "calc_ic": False, "suppress_algebraic": True,
+                                    "max_num_steps": 20000, "disable_internal_warnings": True,
+                                    "show_eval_warnings": False})
+        x = ca.SX.sym("x", 10)
+        q, dq = x[:5], x[5:]
+        A, b = self.gc.linear_system(q, dq)
+        self._events = ca.Function("gait_events", [x],
+                                   [ca.vertcat(model.swing_foot(q), q[4],
+                                               self.gc.swing_monitor(q, dq),
+                                               model.joint_positions(q)[1, 2])], ["x"], ["e"])
+        self._ddq = ca.Function("gait_consistent_ddq", [x], [ca.solve(A, b)], ["x"], ["ddq"])
+
+    # ------------------------------------------------------------ primitives
+    def _integrate(self, x: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+        z0 = np.array(self._ddq(x)).ravel()
+        if not np.all(np.isfinite(z0)):
+            raise _StepFailed("singular algebraic system")
+        f0 = np.r_[x[5:], z0]
+        try:
+            out = self._step(x0=np.zeros(10), z0=z0, p=np.r_[h, x, f0])
+        except RuntimeError as exc:
+            raise _StepFailed(str(exc).strip().splitlines()[-1]) from None
+        return x + h * f0 + np.array(out["xf"]).ravel(), np.array(out["zf"]).ravel()
+
+    def _event_values(self, x: np.ndarray) -> np.ndarray:
+        return np.array(self._events(x)).ravel()     # x_e, y_e, q4, m, hip height
+
+    def _locate(self, x: np.ndarray, h_hi: float, g, g_tol: float = 0.0) -> float:
+        """Smallest h in (0, h_hi] with g(state(h)) >= 0, given g(state(0)) < 0; stops when
+        the bracket is shorter than ``event_tol`` or when 0 <= g <= ``g_tol``.
+
+        Illinois false position, falling back to bisection where IDAS fails (a failure
+        counts as "past the event": the solution ceases to exist beyond an impasse)."""
+        lo, hi = 0.0, h_hi
+        g_lo = g(x)
+        g_hi = None
+        try:
+            g_hi = g(self._integrate(x, hi)[0])
+        except _StepFailed:
+            pass
+        side = 0
+        tol = self.settings.event_tol
+        for _ in range(200):
+            if hi - lo <= tol:
+                break
+            if g_hi is not None and g_hi > g_lo and g_hi - g_lo > 0:
+                mid = lo + (hi - lo) * (-g_lo) / (g_hi - g_lo)
+                mid = min(max(mid, lo + 0.05 * (hi - lo)), hi - 0.05 * (hi - lo))
+            else:
+                mid = 0.5 * (lo + hi)
+            try:
+                g_mid = g(self._integrate(x, mid)[0])
+            except _StepFailed:
+                hi, g_hi = mid, None
+                continue
+            if g_mid >= 0:
+                hi, g_hi = mid, g_mid
+                if g_mid <= g_tol:
+                    break
+                if side == 1:
+                    g_lo *= 0.5
+                side = 1
+            else:
+                lo, g_lo = mid, g_mid
+                if side == -1 and g_hi is not None:
+                    g_hi *= 0.5
+                side = -1
+        return hi
+
+    def _injection(self, q: np.ndarray, dq: np.ndarray, policy: InjectionPolicy,
+                   kind: str) -> np.ndarray:
+        """The velocity jump c·δ for an injection of the given kind."""
+        m = self.model
+        delta = np.array(self.gc.injection_direction(q)).ravel()
+        D = np.array(m.mass_matrix(q))
+        a, b = float(delta @ D @ dq), float(delta @ D @ delta)
+        if kind == "start":
+            vy = float(m.swing_foot_velocity(q, delta)[1])
+            sign = 1.0 if vy >= 0 else -1.0              # lift the foot
+            u = (-sign * a + math.sqrt(max(a * a + 2 * b * policy.start_energy, 0.0))) / b
+            return sign * u * delta
+
+        def mon(c: float) -> float:
+            return abs(float(self.gc.swing_monitor(q, dq + c * delta)))
+
+        eps = 1e-6 * max(1.0, float(np.linalg.norm(dq)))
+        sign = 1.0 if mon(eps) >= mon(-eps) else -1.0     # the direction that grows |m|
+        if policy.policy == "fixed_energy":
+            u = (-sign * a + math.sqrt(max(a * a + 2 * b * policy.energy, 0.0))) / b
+            return sign * u * delta
+        target = policy.monitor_target
+        c_hi = 0.1 * max(1.0, float(np.linalg.norm(dq)))
+        while mon(sign * c_hi) < target:
+            c_hi *= 2.0
+            if c_hi > 1e4:
+                raise _StepFailed(f"no jump restores |m| to {target} "
+                                  f"(|m| saturates at {mon(sign * c_hi):.3f})")
+        from scipy.optimize import brentq
+        c = brentq(lambda c: mon(sign * c) - target, 0.0, c_hi, xtol=1e-12)
+        return sign * c * delta
+
+    # ------------------------------------------------------------------ design
+    def design(self, q0, dq0=None, policy: InjectionPolicy | None = None) -> Gait:
+        """Integrate one step from (q0, dq0) until heel strike or a stop; never raises for
+        a step that cannot be completed (the Gait's status and reason say why)."""
+        wall0 = time.perf_counter()
+        policy = policy or InjectionPolicy()
+        s = self.settings
+        model = self.model
+        q0 = np.asarray(q0, float)
+        dq0 = np.zeros(5) if dq0 is None else np.asarray(dq0, float)
+        x = np.r_[q0, dq0]
+        ts, xs = [0.0], [x.copy()]
+        injections: list[Injection] = []
+        status, reason = "max_time", f"no heel strike within {s.max_time} s"
+        heel: HeelStrike | None = None
+        t = 0.0
+        ev = self._event_values(x)
+        foot0 = ev[1]
+        lifted = False
+
+        def inject(kind: str) -> None:
+            nonlocal x
+            q, dq = x[:5], x[5:]
+            m_before = float(self.gc.swing_monitor(q, dq))
+            V_before = float(model.energy(q, dq))
+            jump = self._injection(q, dq, policy, kind)
+            x = np.r_[q, dq + jump]
+            m_after = float(self.gc.swing_monitor(q, x[5:]))
+            injections.append(Injection(t=t, dV=float(model.energy(q, x[5:])) - V_before,
+                                        dq_jump=tuple(jump), kind=kind,
+                                        monitor_before=m_before, monitor_after=m_after))
+            ts.append(t)
+            xs.append(x.copy())
+
+        n_impasse = 0
+        try:
+            if float(model.kinetic_energy(q0, dq0)) < 1e-12 or abs(ev[3]) < policy.monitor_threshold:
+                inject("start")
+            while t < s.max_time - 1e-12:
+                h = min(s.output_step, s.max_time - t)
+                thr = policy.monitor_threshold
+                try:
+                    x1 = self._integrate(x, h)[0]
+                    e1 = self._event_values(x1)
+                    failed = False
+                except _StepFailed:
+                    e1, failed = None, True
+                candidates = []
+                if failed or abs(e1[3]) < thr:
+                    candidates.append("impasse")
+                if not failed and e1[2] < 0:
+                    candidates.append("knee")
+                if not failed and e1[1] <= 0 and (lifted or e1[1] < foot0 - s.lift_height):
+                    candidates.append("ground")
+                if not failed and not candidates:
+                    if e1[4] < s.min_hip_height:
+                        t += h
+                        status, reason = "collapse", (f"hip dropped below {s.min_hip_height} m "
+                                                      f"at t = {t:.4f} s")
+                        x = x1
+                        ts.append(t)
+                        xs.append(x.copy())
+                        break
+                    if e1[1] > s.max_foot_height:
+                        t += h
+                        status, reason = "foot_too_high", (
+                            f"swing foot rose above {s.max_foot_height} m at t = {t:.4f} s: the "
+                            "injections fling the swing leg up instead of carrying it over")
+                        x = x1
+                        ts.append(t)
+                        xs.append(x.copy())
+                        break
+                if not candidates:
+                    t += h
+                    x = x1
+                    ts.append(t)
+                    xs.append(x.copy())
+                    lifted = lifted or e1[1] > foot0 + s.lift_height
+                    continue
+                # locate the earliest event on this interval
+                funcs = {"impasse": lambda xx: thr - abs(self._event_values(xx)[3]),
+                         "knee": lambda xx: -self._event_values(xx)[2],
+                         "ground": lambda xx: -self._event_values(xx)[1]}
+                tols = {"impasse": s.impasse_tol * thr}
+                found = sorted((self._locate(x, h, funcs[c], tols.get(c, 0.0)), c)
+                               for c in candidates)
+                h_ev, kind = found[0]
+                try:
+                    x_ev = self._integrate(x, h_ev)[0]
+                except _StepFailed as exc:
+                    status, reason = "integrator_failure", f"IDAS failed at t = {t:.6f} s: {exc}"
+                    break
+                e_ev = self._event_values(x_ev)
+                if kind == "impasse" and abs(e_ev[3]) > 2 * thr:
+                    status = "integrator_failure"
+                    reason = (f"IDAS failed at t = {t + h_ev:.6f} s away from an impasse "
+                              f"(|m| = {abs(e_ev[3]):.3f})")
+                    break
+                t += h_ev
+                x = x_ev
+                ts.append(t)
+                xs.append(x.copy())
+                if kind == "knee":
+                    status = "knee_hyperextension"
+                    reason = f"swing knee bent backward (q4 < 0) at t = {t:.4f} s"
+                    break
+                if kind == "ground":
+                    if not lifted:
+                        status, reason = "foot_never_lifts", (
+                            f"swing foot went into the ground at t = {t:.4f} s before lifting")
+                    elif e_ev[0] <= 0:
+                        status, reason = "foot_scuff", (
+                            f"swing foot touched the ground behind the stance foot "
+                            f"(x_e = {e_ev[0]:.3f} m) at t = {t:.4f} s")
+                    else:
+                        status = "heel_strike"
+                        reason = f"heel strike at t = {t:.6f} s, x_e = {e_ev[0]:.4f} m"
+                        heel = self._heel_strike(t, x)
+                    break
+                # impasse
+                if policy.policy == "none":
+                    status = "impasse"
+                    reason = (f"impasse point at t = {t:.6f} s (|m| = {abs(e_ev[3]):.3g}); "
+                              "the constant-energy solution ceases to exist; energy must be put in")
+                    break
+                n_impasse += 1
+                if n_impasse > policy.max_injections:
+                    status = "too_many_injections"
+                    reason = f"more than {policy.max_injections} impasse points by t = {t:.4f} s"
+                    break
+                inject("impasse")
+                if sum(i.dV for i in injections) > s.max_energy_input:
+                    status = "energy_limit"
+                    reason = (f"injected energy exceeded {s.max_energy_input} J by "
+                              f"t = {t:.4f} s")
+                    break
+        except _StepFailed as exc:
+            status, reason = "injection_failed", f"at t = {t:.6f} s: {exc}"
+        gait = self._assemble(np.array(ts), np.array(xs), injections, heel, status, reason)
+        object.__setattr__(gait, "info", {**gait.info, "wall_time_s": time.perf_counter() - wall0,
+                                          "impasse_points": n_impasse})
+        return gait
+
+    # ---------------------------------------------------------------- results
+    def _heel_strike(self, t: float, x: np.ndarray) -> HeelStrike:
+        m = self.model
+        q, dq = x[:5], x[5:]
+        dq_plus, F, v_old = (np.array(v).ravel() for v in m.impact_full(q, dq))
+        q_next, dq_next = (np.array(v).ravel() for v in m.transition(q, dq))
+        ok, why = impact_is_physical(float(F[1]), float(v_old[1]))
+        return HeelStrike(t=t, q=q.copy(), dq_minus=dq.copy(), dq_plus=dq_plus, q_next=q_next,
+                          dq_next=dq_next, impulse=F, old_stance_foot_vy=float(v_old[1]),
+                          physical=ok, reason=why)
+
+    def _assemble(self, t, xs, injections, heel, status, reason) -> Gait:
+        m = self.model
+        Q, DQ = xs[:, :5], xs[:, 5:]
+        DDQ = np.array(self._ddq(xs.T)).T
+        qT, dqT, ddqT = Q.T, DQ.T, DDQ.T
+        tau = np.array(m.inverse_dynamics(qT, dqT, ddqT)).T
+        K = np.array(m.kinetic_energy(qT, dqT)).ravel()
+        P = np.array(m.potential_energy(qT)).ravel()
+        foot = np.array(m.swing_foot(qT)).T
+        res = np.array(self.gc.residual(qT, dqT, ddqT)).T
+        S = np.array(self.gc.constraints(qT, dqT)).T
+        mon = np.array(self.gc.swing_monitor(qT, dqT)).ravel()
+        # samples at rest (before the start injection) have no defined ddq: skip them
+        finite = np.isfinite(res).all(axis=1) & (K > 1e-12)
+        return Gait(t=t, q=Q, dq=DQ, ddq=DDQ, tau=tau, K=K, P=P, V=K + P, foot=foot,
+                    injections=tuple(injections), heel_strike=heel, status=status,
+                    reason=reason, source="dae",
+                    residual_max=float(np.abs(res[finite]).max()) if finite.any() else math.nan,
+                    info={"S": S, "monitor": mon, "residual": res})

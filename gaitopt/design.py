@@ -1,0 +1,74 @@
+"""From a ``design`` problem to a ``Gait``: the constraint-function DAE, with the optional
+start-energy search (thesis §5.2's trial and error, automated)."""
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+from typing import Callable
+
+import numpy as np
+
+from .dae import GaitDesigner
+from .gait import Gait
+from .model import BipedModel
+from .spec import ProblemSpec
+
+log = logging.getLogger(__name__)
+
+
+def _score(gait: Gait, relabel: np.ndarray) -> float:
+    """Repeatability error of an acceptable step (heel strike, physical impact, knees >= 0),
+    +inf otherwise."""
+    if not gait.completed or gait.swing_knee_min < 0 or not gait.heel_strike.physical:
+        return float("inf")
+    return gait.repeatability_error(relabel)
+
+
+def design_gait(spec: ProblemSpec, model: BipedModel | None = None,
+                progress: Callable[[str], None] | None = None) -> Gait:
+    """Design one step for a ``design`` problem.
+
+    With ``injection.start_energy = "auto"`` the start energy is scanned over
+    ``[start_energy_low, start_energy_high]`` and the acceptable step (heel strike,
+    physical impact, no knee hyperextension) with the smallest repeatability error is
+    kept; its ``info["start_energy_scan"]`` lists every candidate.
+    """
+    model = model or BipedModel(spec.params)
+    designer = GaitDesigner(model, spec.design, spec.integrator)
+    q0, dq0 = np.array(spec.initial.q), np.array(spec.initial.dq)
+    if spec.start_search is None:
+        return designer.design(q0, dq0, spec.injection)
+    s = spec.start_search
+    scan: list[dict] = []
+    cache: dict[float, tuple[float, Gait]] = {}
+
+    def evaluate(E0: float) -> float:
+        E0 = float(E0)
+        if E0 not in cache:
+            gait = designer.design(q0, dq0, replace(spec.injection, start_energy=E0))
+            cache[E0] = (_score(gait, model.R), gait)
+            scan.append({"start_energy": E0, "status": gait.status,
+                         "repeatability_error": gait.repeatability_error(model.R),
+                         "step_period": gait.step_period})
+            if progress:
+                progress(f"start energy {E0:7.3f} J: {gait.status}, repeatability "
+                         f"{scan[-1]['repeatability_error']:.3f} rad")
+        return cache[E0][0]
+
+    grid = np.linspace(s.low, s.high, s.count)
+    scores = [evaluate(E0) for E0 in grid]
+    i_best = int(np.argmin(scores))
+    if np.isfinite(scores[i_best]):
+        # refine between the neighbours of the best grid point (bounded Brent); outside
+        # the window of acceptable steps the score is a large finite penalty
+        from scipy.optimize import minimize_scalar
+        lo, hi = grid[max(i_best - 1, 0)], grid[min(i_best + 1, len(grid) - 1)]
+        minimize_scalar(lambda E: min(evaluate(E), 1e3), bounds=(lo, hi), method="bounded",
+                        options={"xatol": 1e-3 * (s.high - s.low), "maxiter": 12})
+    best_score, best = min(cache.values(), key=lambda sg: sg[0])
+    if not np.isfinite(best_score):      # nothing acceptable: report the longest attempt
+        best = max((g for _, g in cache.values()), key=lambda g: g.step_period)
+    info = {**best.info, "start_energy": best.injections[0].dV if best.injections else None,
+            "start_energy_scan": sorted(scan, key=lambda r: r["start_energy"])}
+    object.__setattr__(best, "info", info)
+    return best

@@ -1,0 +1,146 @@
+"""Writing and reading result files.  The only module that writes results.
+
+Every file is written to a temporary name in its target folder and renamed into place,
+so an interrupted run never leaves a half-written ``summary.json`` or ``gait.npz``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from .errors import SpecError
+from .gait import Gait, HeelStrike, Injection
+
+
+def _atomic_write(path: Path, write) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def write_json(path: Path, data: Mapping[str, Any]) -> Path:
+    """JSON (NaN and inf written as null), atomically."""
+    text = json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n"
+    return _atomic_write(path, lambda fh: fh.write(text.encode()))
+
+
+def write_text(path: Path, text: str) -> Path:
+    return _atomic_write(path, lambda fh: fh.write(text.encode()))
+
+
+def write_npz(path: Path, **arrays: np.ndarray) -> Path:
+    return _atomic_write(path, lambda fh: np.savez(fh, **arrays))
+
+
+def save_figure(fig, path: Path, dpi: int = 110) -> Path:
+    """Save a matplotlib Figure (PNG or GIF by suffix) atomically."""
+    fmt = Path(path).suffix.lstrip(".") or "png"
+    return _atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi))
+
+
+def write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> Path:
+    def fmt(v):
+        if isinstance(v, float):
+            return f"{v:.6g}"
+        return str(v)
+    text = ",".join(header) + "\n" + "".join(",".join(fmt(v) for v in r) + "\n" for r in rows)
+    return write_text(path, text)
+
+
+# -------------------------------------------------------------- gait files
+def gait_arrays(gait: Gait) -> dict[str, np.ndarray]:
+    """The arrays of ``gait.npz``: t (n,); q, dq, ddq, tau (n, 5); K, P, V (n,); foot (n, 2);
+    the injections (inj_t, inj_dV, inj_dq_jump); heel-strike state if any."""
+    arrays = {"t": gait.t, "q": gait.q, "dq": gait.dq, "ddq": gait.ddq, "tau": gait.tau,
+              "K": gait.K, "P": gait.P, "V": gait.V, "foot": gait.foot,
+              "inj_t": np.array([i.t for i in gait.injections]),
+              "inj_dV": np.array([i.dV for i in gait.injections]),
+              "inj_dq_jump": np.array([i.dq_jump for i in gait.injections]).reshape(-1, 5),
+              "source": np.array(gait.source), "status": np.array(gait.status)}
+    for k, v in gait.info.items():
+        if isinstance(v, np.ndarray) and k in ("grf", "t_fine", "q_fine", "dq_fine", "ddq_fine",
+                                               "tau_fine", "V_fine", "grf_fine"):
+            arrays[k] = v
+    hs = gait.heel_strike
+    if hs is not None:
+        arrays.update(hs_q=hs.q, hs_dq_minus=hs.dq_minus, hs_dq_plus=hs.dq_plus,
+                      hs_q_next=hs.q_next, hs_dq_next=hs.dq_next, hs_impulse=hs.impulse)
+    return arrays
+
+
+def write_gait(path: Path, gait: Gait) -> Path:
+    return write_npz(path, **gait_arrays(gait))
+
+
+def read_gait(path: str | Path) -> Gait:
+    """A Gait from ``gait.npz`` (or a result folder holding one); SpecError if missing/corrupt."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "gait.npz"
+    source = str(path)
+    if not path.is_file():
+        raise SpecError("no such gait file (expected gait.npz or a result folder)", source=source)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            d = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise SpecError(f"not a readable gait.npz ({exc.__class__.__name__})",
+                        source=source) from None
+    required = ("t", "q", "dq", "ddq")
+    for k in required:
+        if k not in d:
+            raise SpecError("missing array; expected t, q, dq, ddq", source=source, key=k)
+    n = d["t"].shape[0]
+    if d["t"].ndim != 1 or n < 2 or any(d[k].shape != (n, 5) for k in ("q", "dq", "ddq")):
+        raise SpecError("arrays have inconsistent shapes (t (n,), q/dq/ddq (n, 5))",
+                        source=source, key="q")
+    if not all(np.isfinite(d[k]).all() for k in required):
+        raise SpecError("arrays contain NaN or inf", source=source, key="q")
+    zeros5, zeros1 = np.zeros((n, 5)), np.zeros(n)
+    injections = tuple(Injection(t=float(t), dV=float(v), dq_jump=tuple(j), kind="recorded",
+                                 monitor_before=math.nan, monitor_after=math.nan)
+                       for t, v, j in zip(d.get("inj_t", []), d.get("inj_dV", []),
+                                          d.get("inj_dq_jump", np.zeros((0, 5)))))
+    heel = None
+    if "hs_q" in d:
+        heel = HeelStrike(t=float(d["t"][-1]), q=d["hs_q"], dq_minus=d["hs_dq_minus"],
+                          dq_plus=d["hs_dq_plus"], q_next=d["hs_q_next"],
+                          dq_next=d["hs_dq_next"], impulse=d["hs_impulse"],
+                          old_stance_foot_vy=math.nan, physical=True, reason="recorded")
+    return Gait(t=d["t"], q=d["q"], dq=d["dq"], ddq=d["ddq"], tau=d.get("tau", zeros5),
+                K=d.get("K", zeros1), P=d.get("P", zeros1), V=d.get("V", zeros1),
+                foot=d.get("foot", np.zeros((n, 2))), injections=injections, heel_strike=heel,
+                status=str(d.get("status", "heel_strike")), source=str(d.get("source", "file")),
+                info={"file": source})
