@@ -53,6 +53,72 @@ def cmd_model(args: argparse.Namespace) -> int:
     return 0
 
 
+class Progress:
+    """One-line progress on stderr (rewritten in place on a terminal)."""
+
+    def __init__(self, quiet: bool = False):
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, message: str) -> None:
+        if self.quiet:
+            return
+        if self.tty:
+            sys.stderr.write("\r\033[K" + message[:150])
+        else:
+            sys.stderr.write(message + "\n")
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.tty and not self.quiet:
+            sys.stderr.write("\n")
+
+
+def _check_out_dir(out: str) -> Path:
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise SpecError("output path exists and is not a folder", source=out)
+    return path
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    from .spec import load_problem
+    from .workflows import run_design
+    spec = load_problem(args.file, args.set)
+    out = _check_out_dir(args.out)
+    progress = Progress(args.quiet)
+    gait, summary = run_design(spec, out, progress)
+    progress.done()
+    print(f"{spec.name}: {gait.status} - {gait.reason}")
+    print(f"  step period {summary['step_period']:.4f} s, repeatability error "
+          f"{summary['repeatability_error']:.4f} rad, swing knee min "
+          f"{summary['swing_knee_min']:.4f} rad")
+    print(f"  energy input {summary['energy_input']:.3f} J in {summary['injection_count']} "
+          f"injections (start {summary['energy_input_start']:.3f} J), "
+          f"wall time {summary['wall_time_s']:.2f} s")
+    print(f"  results in {out}/")
+    return 0 if gait.completed else 1
+
+
+def cmd_energy(args: argparse.Namespace) -> int:
+    from .spec import load_problem
+    from .workflows import run_energy_comparison
+    specs = [load_problem(f, args.set) for f in args.files]
+    out = _check_out_dir(args.out)
+    progress = Progress(args.quiet)
+    summary = run_energy_comparison(specs, out, progress)
+    progress.done()
+    print(f"{'problem':<16} {'Vp [m/s]':>9} {'status':<14} {'T [s]':>7} {'start [J]':>10} "
+          f"{'mid-step [J]':>13} {'total [J]':>10}")
+    for r in summary["rows"]:
+        print(f"{r['problem']:<16} {r['speed']:9.4f} {r['status']:<14} {r['step_period']:7.4f} "
+              f"{r['energy_input_start']:10.3f} {r['energy_input_mid_step']:13.3f} "
+              f"{r['energy_input']:10.3f}")
+    print(f"energy input grows with speed: {summary['energy_input_grows_with_speed']}")
+    print(f"results in {out}/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gaitopt", description=__doc__.splitlines()[0])
     parser.add_argument("--verbose", "-v", action="store_true", help="debug logging")
@@ -62,6 +128,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--params", default="thesis",
                    help="thesis | thesis-table-literal | FILE.toml (default: thesis)")
     p.set_defaults(func=cmd_model)
+
+    def common(p, files=False):
+        if files:
+            p.add_argument("files", nargs="+", metavar="FILE", help="problem files (TOML)")
+        else:
+            p.add_argument("file", metavar="FILE", help="problem file (TOML)")
+        p.add_argument("--out", required=True, metavar="DIR", help="result folder")
+        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override one value, e.g. design.speed=1.2 (repeatable)")
+        p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+
+    p = sub.add_parser("design", help="design one step from the constraint functions (IDAS)")
+    common(p)
+    p.set_defaults(func=cmd_design)
+    p = sub.add_parser("energy", help="compare energy profiles of several designed gaits")
+    common(p, files=True)
+    p.set_defaults(func=cmd_energy)
     return parser
 
 

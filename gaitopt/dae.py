@@ -29,8 +29,11 @@ singularity measure can choose the amount.
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
+import os
+import sys
 import time
 from dataclasses import dataclass
 
@@ -122,6 +125,26 @@ class IntegratorSettings:
 
 class _StepFailed(Exception):
     pass
+
+
+@contextlib.contextmanager
+def _sundials_quiet():
+    """Silence file descriptor 2 while IDAS runs: SUNDIALS prints every (expected) failure
+    while an impasse is bracketed; gaitopt reports the outcome itself."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
 
 
 class GaitDesigner:
@@ -256,6 +279,10 @@ class GaitDesigner:
     def design(self, q0, dq0=None, policy: InjectionPolicy | None = None) -> Gait:
         """Integrate one step from (q0, dq0) until heel strike or a stop; never raises for
         a step that cannot be completed (the Gait's status and reason say why)."""
+        with _sundials_quiet():
+            return self._design(q0, dq0, policy)
+
+    def _design(self, q0, dq0, policy: InjectionPolicy | None) -> Gait:
         wall0 = time.perf_counter()
         policy = policy or InjectionPolicy()
         s = self.settings

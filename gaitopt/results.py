@@ -1,0 +1,60 @@
+"""Summaries of results as plain dictionaries (the keys of ``summary.json`` are a public
+contract: add keys, never rename them)."""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .gait import Gait
+from .model import BipedModel
+
+
+def gait_summary(gait: Gait, model: BipedModel) -> dict[str, Any]:
+    """``summary.json`` of ``gaitopt design`` (issue contract keys first)."""
+    R = model.R
+    hs = gait.heel_strike
+    out: dict[str, Any] = {
+        "status": gait.status,
+        "step_period": gait.step_period,
+        "q_start": gait.q_start,
+        "q_end": gait.q_end,
+        "q_end_relabelled": gait.q_end_relabelled(R),
+        "repeatability_error": gait.repeatability_error(R),
+        "swing_knee_min": gait.swing_knee_min,
+        "foot_clearance_max": gait.foot_clearance_max,
+        "energy_start": float(gait.V[0]),
+        "energy_end": float(gait.V[-1]),
+        "injections": [{"t": i.t, "dV": i.dV} for i in gait.injections],
+        "constraint_residual_max": gait.residual_max,
+        "wall_time_s": gait.info.get("wall_time_s"),
+        # further figures
+        "reason": gait.reason,
+        "completed": gait.completed,
+        "energy_input": gait.energy_input,
+        "energy_input_start": sum(i.dV for i in gait.injections if i.kind == "start"),
+        "energy_input_mid_step": sum(i.dV for i in gait.injections if i.kind != "start"),
+        "injection_count": len(gait.injections),
+        "velocity_repeatability_error": gait.velocity_repeatability_error(),
+        "stance_knee_min": gait.stance_knee_min,
+        "step_length": gait.step_length,
+        "average_speed": (gait.step_length / gait.step_period) if gait.step_period > 0 else None,
+    }
+    if hs is not None:
+        out["heel_strike"] = {"t": hs.t, "q": hs.q, "dq_minus": hs.dq_minus,
+                              "dq_plus": hs.dq_plus, "q_next": hs.q_next,
+                              "dq_next": hs.dq_next, "impulse": hs.impulse,
+                              "old_stance_foot_vy": hs.old_stance_foot_vy,
+                              "impact_physical": hs.physical, "impact_reason": hs.reason}
+    if "start_energy_scan" in gait.info:
+        out["start_energy"] = gait.info.get("start_energy")
+        out["start_energy_scan"] = gait.info["start_energy_scan"]
+    if "monitor" in gait.info:
+        mon = np.abs(np.asarray(gait.info["monitor"]))
+        out["monitor_min"] = float(np.nanmin(mon[1:])) if mon.size > 1 else None
+    return out
+
+
+def injection_table(gait: Gait) -> list[dict[str, Any]]:
+    """Every injection, for the CSV next to the gait."""
+    return [inj.as_dict() for inj in gait.injections]

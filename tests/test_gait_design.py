@@ -1,0 +1,175 @@
+"""Constraint-function gait design (thesis ch. 3): the DAE, impasses, injections, heel strike.
+
+Tolerances: stabilised residual rows 1e-8 (IDAS rtol = atol = 1e-10), energy between
+injections 1e-6 J, heel-strike foot height 1e-9 m.
+"""
+import numpy as np
+import pytest
+
+from gaitopt import SpecError
+from gaitopt.dae import GaitDesigner, InjectionPolicy, IntegratorSettings
+from gaitopt.gaitfuncs import GaitConstraints, GaitDesign
+from gaitopt.model import THESIS_INITIAL_POSTURE
+
+Q0 = np.array(THESIS_INITIAL_POSTURE)
+
+
+@pytest.fixture(scope="module")
+def fast_designer(model):
+    return GaitDesigner(model, GaitDesign(speed=1.4502))
+
+
+@pytest.fixture(scope="module")
+def fast_gait(fast_designer):
+    return fast_designer.design(Q0, policy=InjectionPolicy(start_energy=10.456))
+
+
+def test_constraint_functions_match_their_definitions(model, rng):
+    """S1..S4 against eqs. (3.1)-(3.4) written out by hand."""
+    gc = GaitConstraints(model, GaitDesign(speed=1.2, knee_bias=0.1))
+    l, d = model.params.l, model.params.d
+    for _ in range(5):
+        q, dq = rng.uniform(-0.5, 0.5, 5), rng.uniform(-1, 1, 5)
+        S = np.array(gc.constraints(q, dq)).ravel()
+        th3 = q[0] - q[1] - q[2]
+        xc3_dot = (l[0] * np.cos(q[0]) * dq[0] + l[1] * np.cos(q[0] - q[1]) * (dq[0] - dq[1])
+                   + d[2] * np.cos(th3) * (dq[0] - dq[1] - dq[2]))
+        th4 = -q[0] + q[1] + q[2] + q[3]
+        S4 = (l[0] * np.sin(q[0]) + l[1] * np.sin(q[0] - q[1]) + 2 * d[2] * np.sin(th3)
+              - l[3] * np.sin(th4) - l[4] * np.sin(th4 - q[4]))
+        np.testing.assert_allclose(S, [th3, xc3_dot - 1.2, q[1] - 0.1, S4], atol=1e-12)
+
+
+def test_energy_row_has_no_acceleration_at_rest(model):
+    """dV/dt = dV/dq dq + (D dq) . ddq: at dq = 0 the S5 row of A vanishes (singular DAE)."""
+    gc = GaitConstraints(model, GaitDesign(speed=1.0))
+    A, _ = gc.linear_system(Q0, np.zeros(5))
+    np.testing.assert_allclose(np.array(A)[4], 0, atol=1e-14)
+    assert float(gc.swing_monitor(Q0, np.zeros(5))) == 0.0
+
+
+def test_injection_direction_keeps_S1_to_S4_rates(model, rng):
+    gc = GaitConstraints(model, GaitDesign(speed=1.0))
+    q, dq = rng.uniform(-0.3, 0.3, 5), rng.uniform(-1, 1, 5)
+    delta = np.array(gc.injection_direction(q)).ravel()
+    z = np.zeros(5)
+    r0 = np.array(gc.constraint_rates(q, dq, z)).ravel()
+    r1 = np.array(gc.constraint_rates(q, dq + 3.0 * delta, z)).ravel()
+    np.testing.assert_allclose(r1, r0, atol=1e-12)
+    assert np.allclose(delta[:3], 0) and np.linalg.norm(delta) == pytest.approx(1.0)
+
+
+def test_lambda_sign_decays_and_printed_sign_is_rejected():
+    with pytest.raises(SpecError, match="must be < 0"):
+        GaitDesign(speed=1.0, lam=5.99)
+
+
+def test_stabilised_rows_hold_along_the_step(fast_gait):
+    assert fast_gait.status == "heel_strike"
+    assert fast_gait.residual_max < 1e-8
+
+
+def test_torso_erect_and_knee_bias_held(fast_gait):
+    S = fast_gait.info["S"]
+    assert np.abs(S[:, 0]).max() < 1e-8          # S1: θ3 = 0 (starts satisfied)
+    assert np.abs(S[:, 2]).max() < 1e-8          # S3: q1 = σ
+
+
+def test_progression_speed_converges_as_exp_lambda_t(fast_gait):
+    """S2 obeys S2' = λ S2 from S2(0) = -Vp (the thesis's intent: speed -> Vp)."""
+    t, S2 = fast_gait.t, fast_gait.info["S"][:, 1]
+    expected = -1.4502 * np.exp(-5.99 * t)
+    np.testing.assert_allclose(S2[1:], expected[1:], atol=1e-7)
+
+
+def test_stance_leg_matches_hand_solution(fast_gait, model):
+    """With S1 = S3 = 0 the torso COM x is l1 sin q0 + l2 sin(q0 - σ) and, integrating
+    S2' = λ S2 by hand, x_c3(t) = x_c3(0) + Vp (t - (1 - e^{λ t}) / (-λ)).  Solve that for q0
+    by bisection and compare with the DAE's q0 (independent of the IDAS solution)."""
+    from scipy.optimize import brentq
+    l1, l2 = model.params.l[0], model.params.l[1]
+    x0 = l1 * np.sin(Q0[0]) + l2 * np.sin(Q0[0] - 0.1)
+    lam, vp = -5.99, 1.4502
+    for k in range(0, len(fast_gait.t), 17):
+        t = fast_gait.t[k]
+        xc = x0 + vp * (t - (1 - np.exp(lam * t)) / (-lam))
+        q0 = brentq(lambda a: l1 * np.sin(a) + l2 * np.sin(a - 0.1) - xc, -1.2, 1.2, xtol=1e-14)
+        assert fast_gait.q[k, 0] == pytest.approx(q0, abs=1e-7)
+
+
+def test_energy_constant_between_injections_and_jumps_by_recorded_amount(fast_gait):
+    t, V = fast_gait.t, fast_gait.V
+    inj_times = [i.t for i in fast_gait.injections]
+    # between consecutive samples with no injection in between, V is constant
+    for k in range(1, len(t)):
+        if t[k] == t[k - 1]:
+            continue
+        if any(t[k - 1] < ti <= t[k] for ti in inj_times):
+            continue
+        assert abs(V[k] - V[k - 1]) < 1e-6
+    for inj in fast_gait.injections:
+        k = np.nonzero(t == inj.t)[0]
+        assert len(k) >= 2          # the sample before and after the jump share the time
+        assert V[k[-1]] - V[k[-2]] == pytest.approx(inj.dV, abs=1e-9)
+        assert inj.dV > 0
+    assert fast_gait.injections[0].kind == "start"
+    assert fast_gait.injections[0].dV == pytest.approx(10.456, abs=1e-9)
+
+
+def test_heel_strike_where_foot_height_crosses_zero(fast_gait, model):
+    hs = fast_gait.heel_strike
+    foot = np.array(model.swing_foot(hs.q)).ravel()
+    assert abs(foot[1]) < 1e-9
+    assert foot[0] > 0
+    assert float(model.swing_foot_velocity(hs.q, hs.dq_minus)[1]) < 0
+    assert fast_gait.foot[:-1, 1].min() > -1e-12 or fast_gait.foot[1:-1, 1].min() > -1e-12
+    assert hs.physical
+
+
+def test_fast_case_is_near_the_thesis(fast_gait, model):
+    """Thesis §5.2: step ≈ 0.32 s, end posture [-0.114, 0.172, -0.286, -0.141, 0.100]."""
+    assert fast_gait.step_period == pytest.approx(0.32, abs=0.02)
+    q_end = fast_gait.q_end_relabelled(model.R)
+    assert np.abs(q_end - [-0.114, 0.172, -0.286, -0.141, 0.100]).max() < 0.1
+    assert fast_gait.repeatability_error(model.R) < 0.05
+    assert fast_gait.swing_knee_min >= 0
+
+
+def test_energy_input_needed_at_start_and_grows_with_speed(model):
+    inputs = []
+    for vp, E0 in ((0.5596, 3.633), (1.4502, 10.456)):
+        g = GaitDesigner(model, GaitDesign(speed=vp)).design(
+            Q0, policy=InjectionPolicy(start_energy=E0))
+        assert g.completed
+        inputs.append(g.energy_input)
+    assert inputs[1] > inputs[0]
+
+
+def test_policy_none_reports_the_impasse(fast_designer):
+    g = fast_designer.design(Q0, policy=InjectionPolicy(policy="none", start_energy=10.0))
+    assert g.status == "impasse"
+    assert "impasse" in g.reason and not g.completed
+    assert abs(g.info["monitor"][-1]) == pytest.approx(0.1, abs=1e-3)
+
+
+def test_fixed_energy_policy_adds_the_given_energy(fast_designer):
+    g = fast_designer.design(Q0, policy=InjectionPolicy(policy="fixed_energy", energy=0.5,
+                                                        start_energy=10.0, max_injections=5))
+    mids = [i for i in g.injections if i.kind == "impasse"]
+    assert mids and all(i.dV == pytest.approx(0.5, abs=1e-9) for i in mids)
+
+
+def test_step_that_cannot_complete_stops_with_reason(model):
+    designer = GaitDesigner(model, GaitDesign(speed=1.4502),
+                            IntegratorSettings(max_time=0.05))
+    g = designer.design(Q0, policy=InjectionPolicy(start_energy=10.0))
+    assert g.status == "max_time" and "no heel strike" in g.reason
+    g = GaitDesigner(model, GaitDesign(speed=1.4502)).design(
+        Q0, policy=InjectionPolicy(start_energy=2.0))
+    assert not g.completed and g.reason
+
+
+def test_gait_sample_interpolates(fast_gait):
+    q, dq, ddq = fast_gait.sample(np.array([0.0, 0.1, fast_gait.step_period]))
+    assert q.shape == (3, 5)
+    np.testing.assert_allclose(q[-1], fast_gait.q[-1])

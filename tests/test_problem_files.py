@@ -1,0 +1,70 @@
+"""Every shipped problem file validates; bad files give one-line errors through the CLI.
+
+The CLI contract for user mistakes: exit code 2, one line on stderr naming the file and
+the key, no traceback, nothing written to the output folder.
+"""
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gaitopt import SpecError
+from gaitopt.cli import main
+from gaitopt.spec import load_problem
+
+ROOT = Path(__file__).resolve().parent.parent
+PROBLEMS = sorted((ROOT / "problems").glob("*.toml"))
+BAD = sorted((Path(__file__).parent / "bad_problems").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", PROBLEMS, ids=lambda p: p.name)
+def test_shipped_problem_files_validate(path):
+    spec = load_problem(path)
+    assert spec.name and spec.kind
+
+
+@pytest.mark.parametrize("path", BAD, ids=lambda p: p.stem)
+def test_bad_problem_file_is_a_one_line_error(path, tmp_path, capsys):
+    out = tmp_path / "out"
+    rc = main(["design", str(path), "--out", str(out), "-q"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1, err
+    assert str(path) in err
+    assert "Traceback" not in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("name,key", [("missing_speed", "design.speed"),
+                                      ("wrong_type_speed", "design.speed"),
+                                      ("unknown_policy", "injection.policy"),
+                                      ("negative_speed", "design.speed"),
+                                      ("negative_mass", "params.m"),
+                                      ("unknown_key", "design.spead")])
+def test_errors_name_the_key(name, key):
+    with pytest.raises(SpecError) as err:
+        load_problem(Path(__file__).parent / "bad_problems" / f"{name}.toml")
+    assert err.value.key == key
+    assert key in str(err.value)
+
+
+def test_missing_file_is_exit_2(tmp_path, capsys):
+    rc = main(["design", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")])
+    assert rc == 2 and "no such problem file" in capsys.readouterr().err
+
+
+def test_set_override_is_validated(tmp_path, capsys):
+    rc = main(["design", str(PROBLEMS[0]), "--out", str(tmp_path / "o"),
+               "--set", "design.speed=-2"])
+    assert rc == 2 and "design.speed" in capsys.readouterr().err
+    spec = load_problem(PROBLEMS[0], ["design.speed=0.9", "injection.start_energy=auto"])
+    assert spec.design.speed == 0.9 and spec.start_search is not None
+
+
+def test_cli_without_traceback_as_a_process(tmp_path):
+    bad = Path(__file__).parent / "bad_problems" / "negative_mass.toml"
+    r = subprocess.run([sys.executable, "-m", "gaitopt.cli", "design", str(bad), "--out",
+                        str(tmp_path / "o")], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr and "params.m" in r.stderr
