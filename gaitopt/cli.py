@@ -56,13 +56,19 @@ def cmd_model(args: argparse.Namespace) -> int:
 class Progress:
     """One-line progress on stderr (rewritten in place on a terminal)."""
 
-    def __init__(self, quiet: bool = False):
+    def __init__(self, quiet: bool = False, interval: float = 2.0):
+        import time
         self.quiet = quiet
         self.tty = sys.stderr.isatty()
+        self.interval, self._clock, self._last = interval, time.monotonic, -1e9
 
     def __call__(self, message: str) -> None:
         if self.quiet:
             return
+        now = self._clock()
+        if not self.tty and now - self._last < self.interval and "Ipopt" in message:
+            return                      # in logs, throttle the per-iteration line
+        self._last = now
         if self.tty:
             sys.stderr.write("\r\033[K" + message[:150])
         else:
@@ -119,6 +125,53 @@ def cmd_energy(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_optimize(args: argparse.Namespace) -> int:
+    from .spec import load_problem
+    from .workflows import run_optimize
+    spec = load_problem(args.file, args.set)
+    out = _check_out_dir(args.out)
+    progress = Progress(args.quiet or args.verbose)
+    nlp, res, s = run_optimize(spec, out, lambda k, f: progress(
+        f"{spec.name}: Ipopt iteration {k:4d}, objective {f:.6g}"), verbose=args.verbose)
+    progress.done()
+    print(f"{spec.name}: {s['status']} (Ipopt {s['ipopt_status']}, {s['iterations']} iterations, "
+          f"objective {s['objective']:.6g})")
+    print(f"  T = {s['step_period']:.4f} s, L = {s['step_length']:.4f} m, "
+          f"v = {s['speed']:.4f} m/s, cost of transport {s['cost_of_transport']:.4f}")
+    print(f"  checks: periodicity {s['periodicity_error']:.2e}, dynamics residual "
+          f"{s['dynamics_residual_max']:.3g} N m, knee min {s['knee_min']:.4f} rad, "
+          f"foot min {s['foot_height_min'] * 1e3:.2f} mm, friction {s['friction_ratio_max']:.3f}, "
+          f"impulse {s['impulse_normal']:.3f} N s")
+    for f in s["verification_failures"]:
+        print(f"  verification failed: {f}")
+    print(f"  build {s['build_time_s']:.2f} s (compiled: {s['compiled']}), "
+          f"solve {s['solve_time_s']:.3f} s; results in {out}/")
+    return 0 if s["status"] == "solved" else 1
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .spec import load_problem
+    from .workflows import run_sweep
+    spec = load_problem(args.file, args.set)
+    if spec.sweep is None:
+        raise SpecError("no [sweep] section (parameter, values or start/stop/count)",
+                        source=args.file, key="sweep")
+    out = _check_out_dir(args.out)
+    progress = Progress(args.quiet)
+    s = run_sweep(spec, out, progress)
+    progress.done()
+    par = s["parameter"]
+    print(f"{par:>12} {'status':<20} {'T [s]':>7} {'L [m]':>7} {'CoT':>7} {'work [J]':>9} "
+          f"{'it':>4} {'solve [s]':>9}")
+    for r in s["rows"]:
+        print(f"{r[par]:12.4f} {r['status']:<20} {r['step_period']:7.4f} {r['step_length']:7.4f} "
+              f"{r['cost_of_transport']:7.4f} {r['energy_input']:9.3f} {r['iterations']:4d} "
+              f"{r['solve_time_s']:9.3f}")
+    print(f"{s['solved']}/{len(s['rows'])} solved; total solve {s['total_solve_time_s']:.2f} s; "
+          f"results in {out}/")
+    return 0 if s["solved"] == len(s["rows"]) else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gaitopt", description=__doc__.splitlines()[0])
     parser.add_argument("--verbose", "-v", action="store_true", help="debug logging")
@@ -145,6 +198,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("energy", help="compare energy profiles of several designed gaits")
     common(p, files=True)
     p.set_defaults(func=cmd_energy)
+    p = sub.add_parser("optimize", help="solve a periodic-gait NLP (collocation + Ipopt)")
+    common(p)
+    p.set_defaults(func=cmd_optimize)
+    p = sub.add_parser("sweep", help="solve a sweep of periodic gaits with warm starts")
+    common(p)
+    p.set_defaults(func=cmd_sweep)
     return parser
 
 

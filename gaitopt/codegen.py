@@ -111,6 +111,40 @@ def compile_functions(functions: Iterable[ca.Function], name: str, *,
     return {f.name(): ca.external(f.name(), str(library)) for f in functions}
 
 
+def compile_nlp(make_solver, name: str, key: str,
+                flags: tuple[str, ...] = ("-O1",)) -> Path | None:
+    """A compiled shared library of an ``nlpsol`` solver's functions (objective,
+    constraints, their derivatives, the Lagrangian Hessian), cached by ``key`` (a
+    serialisation of the NLP): on a hit nothing is built; on a miss ``make_solver()``
+    builds the in-process solver, its C is generated and compiled.  ``None`` without a
+    compiler or when compilation fails."""
+    compiler = find_compiler()
+    if compiler is None:
+        return None
+    root = cache_dir()
+    digest = hashlib.sha256(key.encode() + " ".join(flags).encode()).hexdigest()[:16]
+    library = root / f"{name}_{digest}.so"
+    if library.exists():
+        return library
+    solver = make_solver()
+    with tempfile.TemporaryDirectory(dir=root) as tmp:
+        cwd = os.getcwd()
+        try:
+            os.chdir(tmp)                       # generate_dependencies writes to the cwd
+            solver.generate_dependencies(f"{name}.c")
+        finally:
+            os.chdir(cwd)
+        stored = root / f"{name}_{digest}.c"
+        os.replace(Path(tmp) / f"{name}.c", stored)
+    try:
+        _compile(stored, library, compiler, list(flags))
+    except RuntimeError as exc:
+        warnings.warn(f"gaitopt: {exc}; solving with in-process functions",
+                      RuntimeWarning, stacklevel=2)
+        return None
+    return library
+
+
 def export_functions(functions: Iterable[ca.Function], name: str, out_dir: Path) -> list[Path]:
     """Write standalone C source and header of ``functions`` to ``out_dir`` (for a robot)."""
     src, hdr = generate_source(functions, name, Path(out_dir), with_header=True)

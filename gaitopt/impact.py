@@ -68,6 +68,15 @@ def build_impact_functions(params: BipedParams, M_rel) -> dict[str, ca.Function]
     impact_full = ca.Function("impact_full", [q, dq], [dq_plus, impulse, stance_foot_velocity],
                               ["q", "dq_minus"], ["dq_plus", "F", "old_stance_foot_v"])
 
+    # The same impact as equations (for optimisation: no symbolic matrix inverse):
+    #   D_a (dθ_a+ - dθ_a-) - J_a^T F = 0,   J_a dθ_a+ = 0.
+    dxa_p = ca.SX.sym("dtheta_a_plus", 7)
+    Fv = ca.SX.sym("F", 2)
+    impact_residual = ca.Function(
+        "impact_residual", [q, dq, dxa_p, Fv],
+        [ca.vertcat(ca.mtimes(Da, dxa_p - dxa_minus) - ca.mtimes(Ja.T, Fv), ca.mtimes(Ja, dxa_p))],
+        ["q", "dq_minus", "dtheta_a_plus", "F"], ["r"])
+
     qr = ca.SX.sym("q", 5)
     dqr = ca.SX.sym("dq", 5)
     R = ca.DM(RELABEL)
@@ -78,7 +87,7 @@ def build_impact_functions(params: BipedParams, M_rel) -> dict[str, ca.Function]
                              ["q", "dq_minus"], ["q_plus", "dq_plus"])
     return {f.name(): f for f in (flight_mass_matrix, flight_bias, flight_gravity,
                                   flight_contact_jacobian, impact, impact_impulse, impact_check,
-                                  impact_full, relabel, transition)}
+                                  impact_full, impact_residual, relabel, transition)}
 
 
 def impact_is_physical(impulse_normal: float, old_stance_foot_vy: float,

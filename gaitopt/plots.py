@@ -115,3 +115,42 @@ def foot_path(gait: Gait, title: str = "") -> Figure:
     ax.set_title(title or "Swing-foot path")
     fig.tight_layout()
     return fig
+
+
+def ground_reaction(gait: Gait, title: str = "") -> Figure:
+    """Stance-foot ground reaction (F_x, F_y) over the step."""
+    grf = gait.info.get("grf")
+    fig = Figure(figsize=(7.5, 3.6))
+    ax = fig.add_subplot()
+    if grf is not None:
+        ax.plot(gait.t, grf[:, 0], label="F_x")
+        ax.plot(gait.t, grf[:, 1], label="F_y")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("force [N]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "Stance-foot ground reaction")
+    fig.tight_layout()
+    return fig
+
+
+def sweep_figure(rows: list[dict], xkey: str, xlabel: str) -> Figure:
+    """Cost of transport, step period and energy input against the sweep parameter."""
+    fig = Figure(figsize=(10, 3.4))
+    ok = [r for r in rows if r["status"] == "solved"]
+    x = [r[xkey] for r in ok]
+    for i, (key, lab) in enumerate((("cost_of_transport", "cost of transport [-]"),
+                                    ("step_period", "step period [s]"),
+                                    ("energy_input", "positive work per step [J]"))):
+        ax = fig.add_subplot(1, 3, i + 1)
+        ax.plot(x, [r[key] for r in ok], "o-")
+        bad = [r for r in rows if r["status"] != "solved"]
+        if bad:
+            ax.plot([r[xkey] for r in bad], [r[key] for r in bad], "x", color="C3",
+                    label="not verified")
+            ax.legend(fontsize=7)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig

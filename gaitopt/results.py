@@ -58,3 +58,49 @@ def gait_summary(gait: Gait, model: BipedModel) -> dict[str, Any]:
 def injection_table(gait: Gait) -> list[dict[str, Any]]:
     """Every injection, for the CSV next to the gait."""
     return [inj.as_dict() for inj in gait.injections]
+
+
+def nlp_summary(res, nlp, spec) -> dict[str, Any]:
+    """``summary.json`` of ``gaitopt optimize`` (issue contract keys first)."""
+    g, v = res.gait, res.verification
+    m = nlp.model
+    terms = nlp.objective_terms(res.w)
+    L = g.step_length
+    pos_work = terms["positive_work"]
+    ipopt_ok = res.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    status = "solved" if res.success else ("verification_failed" if ipopt_ok else "failed")
+    power = np.sum(g.tau * g.dq, axis=1)
+    return {
+        "status": status,
+        "ipopt_status": res.ipopt_status,
+        "iterations": res.iterations,
+        "objective": res.objective,
+        "step_period": g.step_period,
+        "step_length": L,
+        "speed": L / g.step_period,
+        "periodicity_error": v.periodicity_error,
+        "dynamics_residual_max": v.dynamics_residual_max,
+        "knee_min": v.knee_min,
+        "foot_height_min": v.foot_height_min,
+        "friction_ratio_max": v.friction_ratio_max,
+        "impulse_normal": v.impulse_normal,
+        "cost_of_transport": pos_work / (m.params.total_mass * m.params.g * max(L, 1e-9)),
+        "build_time_s": res.build_time_s,
+        "solve_time_s": res.solve_time_s,
+        # further figures
+        "kind": nlp.kind,
+        "verification_failures": list(v.failures),
+        "worst_constraint": {"name": res.worst_constraint[0],
+                             "violation": res.worst_constraint[1]},
+        "objective_terms": terms,
+        "positive_work": pos_work,
+        "energy_input": pos_work,
+        "peak_power": float(power.max()),
+        "old_stance_foot_vy": v.old_stance_foot_vy,
+        "compiled": nlp.compiled,
+        "mesh": {"intervals": nlp.layout.n_intervals, "scheme": nlp.layout.scheme,
+                 "points": nlp.layout.n_points},
+        "targets": res.targets,
+        "q_start": g.q[0], "dq_start": g.dq[0], "q_end": g.q[-1], "dq_end": g.dq[-1],
+        "energy_rate_abs_max": float(np.abs(power).max()),
+    }

@@ -89,3 +89,74 @@ def run_energy_comparison(specs: Sequence[ProblemSpec], out: Path,
                "speeds": speeds, "energy_input": inputs}
     io.write_json(out / "summary.json", summary)
     return summary
+
+
+def write_nlp_results(out: Path, spec: ProblemSpec, nlp, res) -> dict:
+    """gait.npz (mesh points and fine grid), summary.json and figures of one solved NLP."""
+    from .results import nlp_summary
+    summary = nlp_summary(res, nlp, spec)
+    summary["problem"] = {"name": spec.name, "source": spec.source, "resolved": spec.raw}
+    gait = res.gait
+    io.write_gait(out / "gait.npz", gait)
+    title = f"{spec.name}: T = {gait.step_period:.3f} s, L = {gait.step_length:.3f} m"
+    io.save_figure(plots.joint_profiles(gait, "q", f"Joint angles, {title}"), out / "angles.png")
+    io.save_figure(plots.joint_profiles(gait, "dq", f"Joint velocities, {title}"),
+                   out / "velocities.png")
+    io.save_figure(plots.joint_profiles(gait, "tau", f"Torques, {title}"), out / "torques.png")
+    io.save_figure(plots.ground_reaction(gait), out / "ground_reaction.png")
+    io.save_figure(plots.energy_profile(gait, f"Mechanical energy, {title}"), out / "energy.png")
+    io.save_figure(plots.stick_figure(gait, nlp.model.joint_positions, title=f"Stick figure, {title}"),
+                   out / "stick.png")
+    io.write_json(out / "summary.json", summary)
+    return summary
+
+
+def run_optimize(spec: ProblemSpec, out: Path, progress=None, verbose: bool = False):
+    """Solve one NLP problem.  Raises SolverError (nothing written) when Ipopt fails;
+    writes the results flagged ``verification_failed`` when Ipopt succeeds but the
+    independent checks do not pass."""
+    from .errors import SolverError
+    from .optimize import solve_problem
+    nlp, res = solve_problem(spec, progress=progress, verbose=verbose)
+    if res.ipopt_status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+        name, viol = res.worst_constraint
+        raise SolverError(f"{spec.source}: Ipopt {res.ipopt_status} after {res.iterations} "
+                          f"iterations; worst-violated constraint: {name} "
+                          f"(violation {viol:.3g}); no result written")
+    return nlp, res, write_nlp_results(Path(out), spec, nlp, res)
+
+
+def run_sweep(spec: ProblemSpec, out: Path, progress=None) -> dict:
+    from .optimize import sweep
+    from .results import nlp_summary
+    out = Path(out)
+    nlp, results = sweep(spec, progress=progress)
+    par = spec.sweep.parameter
+    rows, gaits, labels = [], [], []
+    for value, res in zip(spec.sweep.values, results):
+        s = nlp_summary(res, nlp, spec)
+        rows.append({par: value, "status": s["status"], "ipopt_status": s["ipopt_status"],
+                     "iterations": s["iterations"], "step_period": s["step_period"],
+                     "step_length": s["step_length"], "speed": s["speed"],
+                     "cost_of_transport": s["cost_of_transport"],
+                     "energy_input": s["energy_input"], "objective": s["objective"],
+                     "periodicity_error": s["periodicity_error"],
+                     "solve_time_s": s["solve_time_s"]})
+        if s["status"] == "solved":
+            gaits.append(res.gait)
+            labels.append(f"{par} = {value:.3g}")
+            sub = out / f"{par}_{value:.4g}"
+            write_nlp_results(sub, spec, nlp, res)
+    header = list(rows[0].keys())
+    io.write_csv(out / "sweep.csv", header, [[r[h] for h in header] for r in rows])
+    xlabel = "speed [m/s]" if par == "speed" else "step length [m]"
+    io.save_figure(plots.sweep_figure(rows, par, xlabel), out / "sweep.png")
+    if gaits:
+        io.save_figure(plots.energy_comparison(gaits, labels, "Energy profiles across the sweep"),
+                       out / "energy_profiles.png")
+    total_solve = sum(r["solve_time_s"] for r in rows)
+    summary = {"parameter": par, "rows": rows, "solved": sum(r["status"] == "solved" for r in rows),
+               "total_solve_time_s": total_solve, "build_time_s": nlp.build_time_s,
+               "compiled": nlp.compiled}
+    io.write_json(out / "summary.json", summary)
+    return summary

@@ -1,0 +1,473 @@
+"""Periodic gaits by direct collocation and Ipopt.
+
+Two kinds of problem share one transcription (:mod:`gaitopt.collocation`, implicit
+dynamics D(q) ddq + h + G = tau at every mesh point, T free):
+
+``dynamic``
+    states q, dq and torques tau; periodic *through the impact*: q(0) = R q(T) and
+    dq(0) = R impact(q(T), dq(T)) (eqs. 2.46-2.47); swing foot on the ground at T with a
+    step length and/or an average speed, descending; foot height above a clearance
+    profile; knees q1, q4 >= knee_min; impact physically possible (normal impulse > 0
+    inside the friction cone, old stance foot lifting off); stance-foot reaction
+    unilateral inside the friction cone; torque and joint-speed bounds; optionally the
+    thesis's erect torso (S1) and knee bias (S3).
+``constraint_functions``
+    the thesis's design (ch. 3) as an optimisation: S1..S4 (3.1)-(3.4) hold along the
+    whole step, the profile is repeatable (positions, and velocities through impact if
+    asked) and the swing knee never hyperextends; the objective makes the mechanical
+    energy as constant as possible (∫(dV/dt)² dt or the positive energy input).
+
+Targets (step length, speed) are NLP parameters, so one built solver serves a whole
+sweep with warm starts.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import brentq, fsolve
+
+from . import codegen
+from .collocation import CollocationLayout
+from .errors import SolverError
+from .gait import Gait, HeelStrike
+from .gaitfuncs import GaitDesign
+from .impact import impact_is_physical
+from .model import BipedModel
+from .nlp_spec import NLPSpec
+
+log = logging.getLogger(__name__)
+
+
+class _IterationProgress(ca.Callback):
+    """Ipopt iteration callback that forwards (iteration, objective) to a reporter."""
+
+    def __init__(self, nx: int, ng: int, np_: int):
+        ca.Callback.__init__(self)
+        self.nx, self.ng, self.np_ = nx, ng, np_
+        self.report: Callable[[int, float], None] | None = None
+        self.k = 0
+        self.construct("gait_nlp_progress", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        if name == "lam_p":
+            return ca.Sparsity.dense(self.np_)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.k += 1
+        if self.report is not None:
+            self.report(self.k, float(arg[1]))
+        return [0]
+
+
+def _smax(x, eps=1e-2):
+    """Smooth max(x, 0)."""
+    return 0.5 * (x + ca.sqrt(x * x + eps * eps))
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Independent checks of a solved gait (other expressions than the NLP's constraints).
+
+    Attributes:
+        dynamics_residual_max: max |D ddq + h + G - tau| on a 10x finer grid, from the
+            scheme's interpolating polynomials [N m].
+        periodicity_error: ||q(0) - R q(T)|| + ||dq(0) - R impact(q(T), dq(T))|| [rad, rad/s].
+        knee_min: smallest of q1, q4 on the fine grid [rad].
+        foot_height_min: lowest swing foot on the fine grid away from both ends [m].
+        friction_ratio_max: worst |F_x| / F_y of the stance foot on the fine grid.
+        impulse_normal: normal impulse at heel strike [N s].
+        old_stance_foot_vy: old stance foot's vertical velocity after impact [m/s].
+        passed: all of the above within tolerance.
+        failures: what did not pass.
+    """
+
+    dynamics_residual_max: float
+    periodicity_error: float
+    knee_min: float
+    foot_height_min: float
+    friction_ratio_max: float
+    impulse_normal: float
+    old_stance_foot_vy: float
+    passed: bool
+    failures: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class NLPResult:
+    """What one solve returns.
+
+    Attributes:
+        gait: the solved step (mesh points; fine grid in ``gait.info``).
+        success: Ipopt reported success *and* the verification passed.
+        ipopt_status: Ipopt's return status string.
+        iterations: Ipopt iterations.
+        objective: final objective value.
+        verification: the independent checks.
+        worst_constraint: name and violation of the worst-violated constraint group.
+        w: the solution vector (for warm starts).
+        build_time_s, solve_time_s: wall times [s].
+        targets: the parameter values solved for (step_length, speed).
+    """
+
+    gait: Gait
+    success: bool
+    ipopt_status: str
+    iterations: int
+    objective: float
+    verification: Verification
+    worst_constraint: tuple[str, float]
+    w: np.ndarray
+    build_time_s: float
+    solve_time_s: float
+    targets: dict = field(default_factory=dict)
+
+
+class GaitNLP:
+    """Builds the periodic-gait NLP once; :meth:`solve` re-solves it for new targets."""
+
+    _point_opts = {"cse": True}
+
+    def __init__(self, model: BipedModel, spec: NLPSpec, kind: str = "dynamic",
+                 design: GaitDesign | None = None, verbose: bool = False):
+        t0 = time.perf_counter()
+        self.model, self.spec, self.kind, self.design = model, spec, kind, design
+        L = self.layout = CollocationLayout(spec.intervals, spec.scheme, spec.degree)
+        M, m = L.n_points, model
+        # Everything evaluated point by point is one SX Function, mapped over the mesh in
+        # MX: derivatives are then built per point (fast to construct, small C).
+        qs, dqs, ddqs, taus = (ca.SX.sym(n, 5) for n in ("q", "dq", "ddq", "tau"))
+        foot_s = m.swing_foot(qs)
+        grf_s = m.stance_force(qs, dqs, ddqs)
+        xc3_s = m.torso_com(qs)[0]
+        point = ca.Function("gait_point", [qs, dqs, ddqs, taus], [
+            m.dynamics_residual(qs, dqs, ddqs, taus), foot_s, grf_s,
+            ca.sum1(taus * dqs), ca.sumsqr(taus), ca.sum1(_smax(taus * dqs)),
+            xc3_s, ca.jtimes(xc3_s, qs, dqs)],
+            ["q", "dq", "ddq", "tau"],
+            ["dyn", "foot", "grf", "power", "tau_sq", "pos_work", "xc3", "vc3"],
+            self._point_opts)
+        self._point = point
+        w = ca.MX.sym("w", L.n_w)
+        p = ca.MX.sym("p", 2)               # (step_length, speed) targets
+        V = L.unpack(w)
+        T, Q, DQ, DDQ, TAU = V["T"], V["q"], V["dq"], V["ddq"], V["tau"]
+        dyn, foot, grf, power, tau_sq, pos_work, xc3, vc3 = point.map(M, "serial")(Q, DQ, DDQ, TAU)
+        self._groups: list[tuple[str, int, int]] = []
+        g, lbg, ubg = [], [], []
+
+        def add(name, expr, lb, ub):
+            expr = ca.vec(expr)
+            n = expr.numel()
+            self._groups.append((name, sum(e.numel() for e in g), n))
+            g.append(expr)
+            lbg.append(np.broadcast_to(lb, (n,)).astype(float))
+            ubg.append(np.broadcast_to(ub, (n,)).astype(float))
+
+        add("dynamics", dyn, 0, 0)
+        X, F = ca.vertcat(Q, DQ), ca.vertcat(DQ, DDQ)
+        add("collocation", ca.vertcat(*[ca.vec(e) for e in L.collocation_equations(T, X, F)]),
+            0, 0)
+        qT, dqT = Q[:, -1], DQ[:, -1]
+        dxa_plus, impulse = V["impact_velocity"], V["impulse"]
+        add("impact", m.impact_residual(qT, dqT, dxa_plus, impulse), 0, 0)
+        dq_plus = ca.mtimes(ca.DM(m.N), dxa_plus[:5])
+        v_old = dxa_plus[5:7]
+        R = ca.DM(m.R)
+        add("periodicity_q", Q[:, 0] - ca.mtimes(R, qT), 0, 0)
+        if spec.periodic_velocity:
+            add("periodicity_dq", DQ[:, 0] - ca.mtimes(R, dq_plus), 0, 0)
+        add("heel_strike_height", foot[1, -1], 0, 0)
+        add("heel_strike_descending", m.swing_foot_velocity(qT, dqT)[1], -np.inf, 0)
+        if spec.step_length is not None:
+            add("step_length", foot[0, -1] - p[0], 0, 0)
+        if spec.speed is not None and kind == "dynamic":
+            add("speed", foot[0, -1] - p[1] * T, 0, 0)
+        frac = L.point_fractions()
+        profile = 4 * spec.clearance * frac * (1 - frac)
+        inner = slice(1, M - 1)
+        add("foot_clearance", foot[1, inner] - ca.DM(profile[inner]).T, 0, np.inf)
+        mu = spec.friction
+        if spec.impact_constraints:
+            add("impact_impulse_normal", impulse[1], spec.impulse_min, np.inf)
+            add("impact_friction", ca.vertcat(impulse[0] - mu * impulse[1],
+                                              -impulse[0] - mu * impulse[1]), -np.inf, 0)
+            add("impact_old_foot_lifts", v_old[1], 0, np.inf)
+        if spec.ground_constraints:
+            add("ground_reaction_normal", grf[1, :], 0, np.inf)
+            add("ground_reaction_friction", ca.vertcat(grf[0, :] - mu * grf[1, :],
+                                                       -grf[0, :] - mu * grf[1, :]), -np.inf, 0)
+        # knees on the scheme's interpolant between the points (linear in w)
+        for s_loc in (0.25, 0.75):
+            knees = L.state_between(T, X, F, s_loc)[[1, 4], :]
+            add(f"knee_between_points_{s_loc}", knees, spec.knee_min, np.inf)
+        theta3 = Q[0, :] - Q[1, :] - Q[2, :]
+        if spec.erect_torso or kind == "constraint_functions":
+            add("erect_torso_S1", theta3, 0, 0)
+        sigma = spec.knee_bias if spec.knee_bias is not None else (
+            design.knee_bias if kind == "constraint_functions" and design else None)
+        if sigma is not None:
+            add("knee_bias_S3", Q[1, :] - sigma, 0, 0)
+        if kind == "constraint_functions":
+            if spec.start_from_rest:       # the thesis's S2' = λ S2 from S2(0) = -Vp
+                tp = ca.DM(frac).T * T
+                add("speed_S2", vc3 - p[1] * (1 - ca.exp(design.lam * tp)), 0, 0)
+            else:
+                add("speed_S2", vc3 - p[1], 0, 0)
+            add("coordination_S4", 2 * xc3 - foot[0, :], 0, 0)
+
+        # ---- objective
+        c = ca.DM(L.quadrature_weights())
+        mgL = m.params.total_mass * m.params.g * ca.fmax(foot[0, -1], 1e-3)
+        terms = {
+            "torque_squared": T * ca.mtimes(tau_sq, c),
+            "positive_work": T * ca.mtimes(pos_work, c),
+            "cost_of_transport": T * ca.mtimes(pos_work, c) / mgL,
+            "energy_rate_squared": T * ca.mtimes(power ** 2, c),
+            "positive_energy": T * ca.mtimes(_smax(power), c),
+        }
+        J = sum(wt * terms[name] for name, wt in spec.objective.items() if wt > 0)
+        self._terms = ca.Function("objective_terms", [w, p], [ca.vertcat(*terms.values())],
+                                  ["w", "p"], ["terms"])
+        self.term_names = tuple(terms)
+
+        # ---- bounds
+        lbx = np.full(L.n_w, -np.inf)
+        ubx = np.full(L.n_w, np.inf)
+        big = 1e3
+        lo = {"q": np.full(5, -np.pi), "dq": np.full(5, -spec.joint_speed_max),
+              "ddq": np.full(5, -big), "tau": np.full(5, -spec.torque_max)}
+        hi = {"q": np.full(5, np.pi), "dq": np.full(5, spec.joint_speed_max),
+              "ddq": np.full(5, big), "tau": np.full(5, spec.torque_max)}
+        lo["q"][[1, 4]] = spec.knee_min
+        if not spec.ankle_torque:
+            lo["tau"][0] = hi["tau"][0] = 0.0
+        rep = lambda d: [np.tile(d[k], (M, 1)) for k in ("q", "dq", "ddq", "tau")]
+        lows, highs = rep(lo), rep(hi)
+        if spec.start_from_rest:
+            lows[1][0] = highs[1][0] = 0.0          # dq(0) = 0
+        lbx = L.pack(spec.period_min, *lows, np.full(7, -np.inf), np.full(2, -np.inf))
+        ubx = L.pack(spec.period_max, *highs, np.full(7, np.inf), np.full(2, np.inf))
+        self.lbx, self.ubx = lbx, ubx
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self._g_fun = ca.Function("nlp_constraints", [w, p], [ca.vertcat(*g)], ["w", "p"], ["g"])
+
+        ipopt_opts = {"max_iter": spec.ipopt.max_iter, "tol": spec.ipopt.tol,
+                      "constr_viol_tol": spec.ipopt.constr_viol_tol,
+                      "acceptable_tol": spec.ipopt.acceptable_tol,
+                      "linear_solver": spec.ipopt.linear_solver,
+                      "print_level": 5 if verbose else 0, "sb": "yes",
+                      "mu_strategy": "adaptive"}
+        nlp = {"x": w, "p": p, "f": J, "g": ca.vertcat(*g)}
+        self._progress = _IterationProgress(L.n_w, int(nlp["g"].numel()), 2)
+        opts = {"ipopt": ipopt_opts, "print_time": False,
+                "iteration_callback": self._progress}
+        self.compiled = False
+        self.solver = None
+        if spec.ipopt.compile != "off" and codegen.find_compiler() is not None:
+            key = ca.Function("gait_nlp_fg", [w, p], [J, nlp["g"]]).serialize()
+            flags = ("-O1",) if spec.ipopt.compile == "optimized" else ("-O0",)
+            lib = codegen.compile_nlp(lambda: ca.nlpsol("gait_nlp", "ipopt", nlp, opts),
+                                      "gait_nlp", key, flags)
+            if lib is not None:
+                self.solver = ca.nlpsol("gait_nlp", "ipopt", str(lib), opts)
+                self.compiled = True
+        if self.solver is None:
+            self.solver = ca.nlpsol("gait_nlp", "ipopt", nlp, opts)
+        self.build_time_s = time.perf_counter() - t0
+
+    # ------------------------------------------------------------- guesses
+    def initial_guess(self, step_length: float, period: float) -> np.ndarray:
+        """A posture for the step length and its relabelled mirror, linear in time, with a
+        swing-knee bump that lifts the foot; tau from inverse dynamics."""
+        m, L = self.model, self.layout
+        reach = 1.6 * m.params.leg_length          # an unreachable target still gets a guess
+        q_T = heel_strike_posture(m, min(step_length, reach))
+        q_0 = m.R @ q_T
+        s = L.point_fractions()[:, None]
+        bump = np.array([0, 0, 0, 0.2, 0.5])          # lift the swing foot mid-step
+        w = np.pi / period
+        q = q_0 + s * (q_T - q_0) + np.sin(np.pi * s) * bump
+        dq = (q_T - q_0) / period + w * np.cos(np.pi * s) * bump
+        ddq = -w * w * np.sin(np.pi * s) * bump
+        tau = np.array(m.inverse_dynamics(q.T, dq.T, ddq.T)).T
+        tau = np.clip(tau, -self.spec.torque_max, self.spec.torque_max)
+        if not self.spec.ankle_torque:
+            tau[:, 0] = 0.0
+        return L.pack(period, q, dq, ddq, tau, *self._impact_guess(q[-1], dq[-1]))
+
+    def _impact_guess(self, q, dq):
+        dq_plus, F, v_old = (np.array(v).ravel() for v in self.model.impact_full(q, dq))
+        return np.r_[self.model.M @ dq_plus, v_old], F
+
+    def guess_from_gait(self, gait: Gait, period: float | None = None) -> np.ndarray:
+        """Resample a Gait (DAE design or saved file) onto the mesh."""
+        T = period or gait.step_period
+        t = self.layout.point_fractions() * gait.step_period
+        q, dq, ddq = gait.sample(t)
+        scale = gait.step_period / T
+        dq, ddq = dq * scale, ddq * scale ** 2
+        tau = np.array(self.model.inverse_dynamics(q.T, dq.T, ddq.T)).T
+        tau = np.clip(tau, -self.spec.torque_max, self.spec.torque_max)
+        if not self.spec.ankle_torque:
+            tau[:, 0] = 0.0
+        return self.layout.pack(T, q, dq, ddq, tau, *self._impact_guess(q[-1], dq[-1]))
+
+    # --------------------------------------------------------------- solve
+    def targets(self, step_length: float | None = None, speed: float | None = None) -> np.ndarray:
+        sl = step_length if step_length is not None else (self.spec.step_length or 0.0)
+        sp = speed if speed is not None else (
+            self.spec.speed if self.spec.speed is not None else
+            (self.design.speed if self.design else 0.0))
+        return np.array([sl, sp], float)
+
+    def solve(self, w0: np.ndarray, step_length: float | None = None,
+              speed: float | None = None, lam_g0=None, lam_x0=None,
+              progress: Callable[[int, float], None] | None = None) -> NLPResult:
+        """Solve from ``w0`` for the given targets; ``progress(iteration, objective)`` is
+        called at every Ipopt iteration."""
+        p = self.targets(step_length, speed)
+        self._progress.report, self._progress.k = progress, 0
+        args = dict(x0=w0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        if lam_g0 is not None:
+            args.update(lam_g0=lam_g0, lam_x0=lam_x0)
+        t0 = time.perf_counter()
+        sol = self.solver(**args)
+        solve_time = time.perf_counter() - t0
+        st = self.solver.stats()
+        w = np.array(sol["x"]).ravel()
+        worst = self.worst_violation(w, p)
+        gait, ver = self._gait_and_verification(w)
+        ok = bool(st.get("success", False)) and ver.passed
+        res = NLPResult(gait=gait, success=ok, ipopt_status=str(st.get("return_status")),
+                        iterations=int(st.get("iter_count", -1)), objective=float(sol["f"]),
+                        verification=ver, worst_constraint=worst, w=w,
+                        build_time_s=self.build_time_s, solve_time_s=solve_time,
+                        targets={"step_length": float(p[0]), "speed": float(p[1])})
+        object.__setattr__(res, "_lam", (np.array(sol["lam_g"]).ravel(),
+                                         np.array(sol["lam_x"]).ravel()))
+        return res
+
+    def worst_violation(self, w: np.ndarray, p: np.ndarray) -> tuple[str, float]:
+        gv = np.array(self._g_fun(w, p)).ravel()
+        viol = np.maximum(self.lbg - gv, 0) + np.maximum(gv - self.ubg, 0)
+        worst = ("none", 0.0)
+        for name, start, n in self._groups:
+            v = float(viol[start:start + n].max()) if n else 0.0
+            if v > worst[1]:
+                worst = (name, v)
+        return worst
+
+    def objective_terms(self, w: np.ndarray, p: np.ndarray | None = None) -> dict[str, float]:
+        p = self.targets() if p is None else p
+        vals = np.array(self._terms(w, p)).ravel()
+        return dict(zip(self.term_names, map(float, vals)))
+
+    # -------------------------------------------------------- verification
+    def _gait_and_verification(self, w: np.ndarray) -> tuple[Gait, Verification]:
+        m, L, spec = self.model, self.layout, self.spec
+        vals = L.unpack(w)
+        T = vals["T"]
+        t = L.point_fractions() * T
+        q, dq, ddq, tau = vals["q"], vals["dq"], vals["ddq"], vals["tau"]
+        fine = L.interpolate(T, vals, refine=10)
+        qf, dqf, ddqf, tauf = (fine[k].T for k in ("q", "dq", "ddq", "tau"))
+        # residual of the dynamics between the points, from the interpolants
+        res = np.array(m.dynamics_residual(qf, dqf, ddqf, tauf))
+        dyn_max = float(np.abs(res).max())
+        footf = np.array(m.swing_foot(qf))
+        grff = np.array(m.stance_force(qf, dqf, ddqf))
+        n_f = footf.shape[1]
+        edge = max(2, n_f // (10 * spec.intervals))
+        foot_min = float(footf[1, edge:-edge].min())
+        fy = np.maximum(grff[1], 1e-9)
+        fr_max = float(np.max(np.abs(grff[0]) / fy))
+        knee_min = float(min(qf[1].min(), qf[4].min()))
+        dq_plus, F, v_old = (np.array(v).ravel() for v in m.impact_full(q[-1], dq[-1]))
+        q_next, dq_next = m.R @ q[-1], m.R @ dq_plus
+        per = float(np.linalg.norm(q[0] - q_next))
+        if spec.periodic_velocity:
+            per += float(np.linalg.norm(dq[0] - dq_next))
+        failures = []
+        if dyn_max > spec.verify_residual * spec.torque_max:
+            failures.append(f"dynamics residual {dyn_max:.3g} N m between mesh points "
+                            f"(> {spec.verify_residual:g} x torque_max)")
+        if per > 1e-6:
+            failures.append(f"periodicity error {per:.3g}")
+        if knee_min < spec.knee_min - 1e-3:
+            failures.append(f"knee angle {knee_min:.4f} rad below {spec.knee_min}")
+        if foot_min < -1e-3:
+            failures.append(f"swing foot {foot_min * 1e3:.2f} mm below ground between points")
+        if fr_max > spec.friction * 1.05 or grff[1].min() < -1e-6:
+            failures.append(f"stance-foot friction ratio {fr_max:.3g} (μ = {spec.friction})")
+        phys, why = impact_is_physical(float(F[1]), float(v_old[1]),
+                                       abs(float(F[0])) / max(float(F[1]), 1e-12),
+                                       spec.friction, tol=1e-6)
+        if not phys:
+            failures.append(why)
+        ver = Verification(dynamics_residual_max=dyn_max, periodicity_error=per,
+                           knee_min=knee_min, foot_height_min=foot_min,
+                           friction_ratio_max=fr_max, impulse_normal=float(F[1]),
+                           old_stance_foot_vy=float(v_old[1]), passed=not failures,
+                           failures=tuple(failures))
+        K = np.array(m.kinetic_energy(q.T, dq.T)).ravel()
+        P = np.array(m.potential_energy(q.T)).ravel()
+        foot = np.array(m.swing_foot(q.T)).T
+        grf = np.array(m.stance_force(q.T, dq.T, ddq.T)).T
+        hs = HeelStrike(t=T, q=q[-1], dq_minus=dq[-1], dq_plus=dq_plus, q_next=q_next,
+                        dq_next=dq_next, impulse=F, old_stance_foot_vy=float(v_old[1]),
+                        physical=phys, reason=why)
+        Vf = np.array(m.energy(qf, dqf)).ravel()
+        info = {"grf": grf, "t_fine": fine["t"], "q_fine": fine["q"], "dq_fine": fine["dq"],
+                "ddq_fine": fine["ddq"], "tau_fine": fine["tau"], "V_fine": Vf,
+                "grf_fine": grff.T}
+        gait = Gait(t=t, q=q, dq=dq, ddq=ddq, tau=tau, K=K, P=P, V=K + P, foot=foot,
+                    heel_strike=hs, status="solved", reason="", source="nlp",
+                    residual_max=dyn_max, info=info)
+        return gait, ver
+
+
+def heel_strike_posture(model: BipedModel, step_length: float, knee: float = 0.1) -> np.ndarray:
+    """A posture with the swing foot on the ground ``step_length`` ahead, torso erect, stance
+    knee ``knee``, hip midway between the feet."""
+    l1, l2 = model.params.l[0], model.params.l[1]
+    half = 0.5 * step_length
+    if half >= 0.98 * (l1 + l2):
+        raise SolverError(f"step length {step_length} m is longer than the legs can reach")
+    q0 = brentq(lambda a: l1 * np.sin(a) + l2 * np.sin(a - knee) - half, -1.5, 1.5)
+    q = np.array([q0, knee, q0 - knee, 0.0, knee])
+
+    def foot_err(v):
+        qq = q.copy()
+        qq[3], qq[4] = v
+        return np.array(model.swing_foot(qq)).ravel() - [step_length, 0.0]
+    q34, info, ier, _ = fsolve(foot_err, [2 * q0 - knee, knee], full_output=True)
+    q[3], q[4] = q34
+    if ier != 1 or np.abs(foot_err(q34)).max() > 1e-8:
+        raise SolverError(f"no posture reaches a step length of {step_length} m")
+    return q

@@ -1,0 +1,198 @@
+"""The ``[nlp]`` and ``[sweep]`` sections of a problem file (schema: ``problems/README.md``)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .collocation import SCHEMES
+from .errors import SpecError
+
+OBJECTIVES = ("torque_squared", "positive_work", "cost_of_transport", "energy_rate_squared",
+              "positive_energy")
+GUESSES = ("interpolate", "design", "file")
+
+
+@dataclass(frozen=True)
+class InitialGuessSpec:
+    """Where the NLP's first iterate comes from.
+
+    Attributes:
+        source: ``interpolate`` (built-in: a posture and its relabelled mirror, linear in
+            time), ``design`` (a designed gait of the problem file ``problem``) or ``file``
+            (a saved ``gait.npz`` or result folder ``file``).
+        problem: problem file for ``design``.
+        file: gait file for ``file``.
+        period: guess of the step period for ``interpolate`` [s].
+    """
+
+    source: str = "interpolate"
+    problem: str | None = None
+    file: str | None = None
+    period: float = 0.5
+
+
+@dataclass(frozen=True)
+class IpoptSpec:
+    max_iter: int = 1000
+    tol: float = 1e-8
+    constr_viol_tol: float = 1e-9
+    acceptable_tol: float = 1e-6
+    linear_solver: str = "mumps"
+    compile: str = "fast"       # "off" | "fast" (C at -O0) | "optimized" (C at -O1)
+
+
+@dataclass(frozen=True)
+class NLPSpec:
+    """Periodic-gait NLP settings (SI units).
+
+    Attributes:
+        intervals: mesh intervals N (>= 2).
+        scheme: ``hermite_simpson`` | ``trapezoidal`` | ``legendre`` | ``radau``.
+        degree: collocation degree for legendre / radau.
+        step_length: swing-foot x at heel strike [m], or None.
+        speed: average speed step_length / T [m/s], or None (at least one of the two, or
+            the constraint_functions kind, which takes Vp from [design]).
+        period_min, period_max: bounds on the step period T [s].
+        torque_max: |tau_j| bound [N m].
+        joint_speed_max: |dq_j| bound [rad/s].
+        knee_min: lower bound of both knee angles q1, q4 [rad] (0: no hyperextension).
+        ankle_torque: false removes the ankle torque (an underactuated walker).
+        friction: friction coefficient μ for the stance foot and the impact impulse.
+        impulse_min: least normal impulse at heel strike [N s].
+        clearance: swing-foot height at mid-step of the minimum clearance profile
+            4 c s (1 - s), s = t / T [m].
+        erect_torso: impose θ3 = 0 (S1) along the step.
+        knee_bias: impose q1 = σ (S3) along the step [rad], or None.
+        periodic_velocity: impose dq(0) = relabel(impact(q(T), dq(T))) (else positions only).
+        impact_constraints: impose a physical heel strike (normal impulse, friction cone,
+            old stance foot lifting off); always verified and reported.
+        ground_constraints: impose a unilateral stance-foot reaction inside the friction
+            cone; always verified and reported.
+        start_from_rest: (constraint_functions) start at dq = 0 as the thesis does, with S2
+            following its stabilised form S2(t) = -Vp e^{λt}; the energy input then counts
+            everything put in during the step.
+        verify_residual: the verification accepts a dynamics residual between mesh points
+            up to this fraction of ``torque_max``.
+        objective: weights of the named objective terms.
+        guess: the initial guess.
+        ipopt: solver settings.
+    """
+
+    intervals: int = 40
+    scheme: str = "hermite_simpson"
+    degree: int = 3
+    step_length: float | None = None
+    speed: float | None = None
+    period_min: float = 0.2
+    period_max: float = 1.2
+    torque_max: float = 100.0
+    joint_speed_max: float = 10.0
+    knee_min: float = 0.0
+    ankle_torque: bool = True
+    friction: float = 0.8
+    impulse_min: float = 1e-3
+    clearance: float = 0.0
+    erect_torso: bool = False
+    knee_bias: float | None = None
+    periodic_velocity: bool = True
+    verify_residual: float = 0.05
+    impact_constraints: bool = True
+    ground_constraints: bool = True
+    start_from_rest: bool = False
+    objective: dict = field(default_factory=lambda: {"torque_squared": 1.0})
+    guess: InitialGuessSpec = field(default_factory=InitialGuessSpec)
+    ipopt: IpoptSpec = field(default_factory=IpoptSpec)
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A sweep over ``parameter`` (``speed`` or ``step_length``) with warm starts."""
+
+    parameter: str
+    values: tuple[float, ...]
+
+
+def parse_nlp_section(data, kind: str) -> NLPSpec:
+    from .spec import Table
+    t = Table(data, "nlp", ("intervals", "scheme", "degree", "step_length", "speed",
+                            "period_min", "period_max", "torque_max", "joint_speed_max",
+                            "knee_min", "ankle_torque", "friction", "impulse_min", "clearance",
+                            "erect_torso", "knee_bias", "periodic_velocity", "verify_residual",
+                            "impact_constraints", "ground_constraints", "start_from_rest",
+                            "objective",
+                            "initial_guess", "ipopt"))
+    obj_t = t.sub("objective", OBJECTIVES)
+    default_obj = "torque_squared" if kind == "dynamic" else "energy_rate_squared"
+    objective = {k: obj_t.number(k, minimum=0.0) for k in OBJECTIVES if obj_t.has(k)}
+    if not objective:
+        objective = {default_obj: 1.0}
+    if not any(v > 0 for v in objective.values()):
+        raise SpecError("at least one objective weight must be > 0", key="nlp.objective")
+    g = t.sub("initial_guess", ("source", "problem", "file", "period"))
+    guess = InitialGuessSpec(source=g.string("source", "interpolate", choices=GUESSES),
+                             problem=g.string("problem"), file=g.string("file"),
+                             period=g.number("period", 0.5, positive=True))
+    if guess.source == "design" and not guess.problem:
+        raise SpecError("source \"design\" needs problem = \"FILE.toml\"",
+                        key="nlp.initial_guess.problem")
+    if guess.source == "file" and not guess.file:
+        raise SpecError("source \"file\" needs file = \"gait.npz\"", key="nlp.initial_guess.file")
+    ip = t.sub("ipopt", ("max_iter", "tol", "constr_viol_tol", "acceptable_tol",
+                         "linear_solver", "compile"))
+    ipopt = IpoptSpec(max_iter=ip.integer("max_iter", 1000, minimum=1),
+                      tol=ip.number("tol", 1e-8, positive=True),
+                      constr_viol_tol=ip.number("constr_viol_tol", 1e-9, positive=True),
+                      acceptable_tol=ip.number("acceptable_tol", 1e-6, positive=True),
+                      linear_solver=ip.string("linear_solver", "mumps"),
+                      compile=ip.string("compile", "fast", choices=("off", "fast", "optimized")))
+    spec = NLPSpec(
+        intervals=t.integer("intervals", 40, minimum=2),
+        scheme=t.string("scheme", "hermite_simpson", choices=SCHEMES),
+        degree=t.integer("degree", 3, minimum=1),
+        step_length=t.number("step_length", positive=True),
+        speed=t.number("speed", positive=True),
+        period_min=t.number("period_min", 0.2, positive=True),
+        period_max=t.number("period_max", 1.2, positive=True),
+        torque_max=t.number("torque_max", 100.0, positive=True),
+        joint_speed_max=t.number("joint_speed_max", 10.0, positive=True),
+        knee_min=t.number("knee_min", 0.0),
+        ankle_torque=t.boolean("ankle_torque", True),
+        friction=t.number("friction", 0.8, positive=True),
+        impulse_min=t.number("impulse_min", 1e-3, minimum=0.0),
+        clearance=t.number("clearance", 0.0, minimum=0.0),
+        erect_torso=t.boolean("erect_torso", False),
+        knee_bias=t.number("knee_bias"),
+        periodic_velocity=t.boolean("periodic_velocity", True),
+        verify_residual=t.number("verify_residual", 0.05, positive=True),
+        impact_constraints=t.boolean("impact_constraints", True),
+        ground_constraints=t.boolean("ground_constraints", True),
+        start_from_rest=t.boolean("start_from_rest", False),
+        objective=objective, guess=guess, ipopt=ipopt)
+    if not spec.period_max > spec.period_min:
+        raise SpecError("must be > nlp.period_min", key="nlp.period_max")
+    if spec.start_from_rest and spec.periodic_velocity:
+        raise SpecError("a step that starts from rest cannot also be periodic in velocity; "
+                        "set periodic_velocity = false", key="nlp.start_from_rest")
+    if kind == "dynamic" and spec.step_length is None and spec.speed is None:
+        raise SpecError("a dynamic gait needs step_length [m] and/or speed [m/s]",
+                        key="nlp.step_length")
+    return spec
+
+
+def parse_sweep_section(data) -> SweepSpec:
+    from .spec import Table
+    t = Table(data, "sweep", ("parameter", "values", "start", "stop", "count"))
+    parameter = t.string("parameter", required=True, choices=("speed", "step_length"))
+    if t.has("values"):
+        vals = t.data["values"]
+        if not isinstance(vals, list) or not vals or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 for v in vals):
+            raise SpecError("expected a non-empty list of positive numbers", key="sweep.values")
+        values = tuple(float(v) for v in vals)
+    else:
+        start = t.number("start", required=True, positive=True)
+        stop = t.number("stop", required=True, positive=True)
+        count = t.integer("count", 13, minimum=2)
+        values = tuple(float(v) for v in np.linspace(start, stop, count))
+    return SweepSpec(parameter=parameter, values=values)

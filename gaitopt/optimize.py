@@ -1,0 +1,104 @@
+"""From an NLP problem to solved gaits: initial guesses, one solve, sweeps with warm starts."""
+from __future__ import annotations
+
+import logging
+from typing import Callable
+
+import numpy as np
+
+from .errors import SpecError
+from .gait_nlp import GaitNLP, NLPResult
+from .model import BipedModel
+from .spec import ProblemSpec, load_problem
+
+log = logging.getLogger(__name__)
+
+
+def build_nlp(spec: ProblemSpec, model: BipedModel | None = None,
+              verbose: bool = False) -> GaitNLP:
+    if spec.kind not in ("dynamic", "constraint_functions"):
+        raise SpecError(f"kind '{spec.kind}' is not an NLP; use 'gaitopt design'",
+                        source=spec.source, key="problem.kind")
+    model = model or BipedModel(spec.params)
+    return GaitNLP(model, spec.nlp, spec.kind, spec.design, verbose=verbose)
+
+
+def nominal_targets(spec: ProblemSpec) -> tuple[float, float]:
+    """(step length, period) used to build the interpolated initial guess."""
+    n = spec.nlp
+    T = n.guess.period
+    speed = n.speed if n.speed is not None else (spec.design.speed if spec.design else None)
+    if n.step_length is not None:
+        L = n.step_length
+        if speed is not None:
+            T = L / speed
+    else:
+        L = speed * T
+    return L, T
+
+
+def initial_guess(nlp: GaitNLP, spec: ProblemSpec) -> np.ndarray:
+    """The first iterate named by ``[nlp.initial_guess]``."""
+    g = spec.nlp.guess
+    if g.source == "interpolate":
+        L, T = nominal_targets(spec)
+        return nlp.initial_guess(L, T)
+    if g.source == "file":
+        from .io import read_gait
+        return nlp.guess_from_gait(read_gait(g.file))
+    from .design import design_gait
+    try:
+        dspec = load_problem(g.problem)
+    except SpecError as exc:
+        raise SpecError(f"initial-guess problem: {exc}", source=spec.source,
+                        key="nlp.initial_guess.problem") from None
+    gait = design_gait(dspec, BipedModel(dspec.params))
+    if not gait.completed:
+        raise SpecError(f"the designed gait of {g.problem} did not complete a step "
+                        f"({gait.reason})", source=spec.source, key="nlp.initial_guess.problem")
+    return nlp.guess_from_gait(gait)
+
+
+def solve_problem(spec: ProblemSpec, model: BipedModel | None = None,
+                  progress: Callable[[int, float], None] | None = None,
+                  verbose: bool = False) -> tuple[GaitNLP, NLPResult]:
+    nlp = build_nlp(spec, model, verbose)
+    w0 = initial_guess(nlp, spec)
+    return nlp, nlp.solve(w0, progress=progress)
+
+
+def sweep(spec: ProblemSpec, model: BipedModel | None = None,
+          progress: Callable[[str], None] | None = None) -> tuple[GaitNLP, list[NLPResult]]:
+    """Solve for every sweep value, each warm-started from the last successful neighbour
+    (primal and dual), the first one from the problem's initial guess."""
+    if spec.sweep is None:
+        raise SpecError("no [sweep] section", source=spec.source, key="sweep")
+    nlp = build_nlp(spec, model)
+    par = spec.sweep.parameter
+    if par == "speed" and spec.nlp.speed is None and spec.kind == "dynamic":
+        raise SpecError("a speed sweep needs nlp.speed (the constraint is built on it)",
+                        source=spec.source, key="nlp.speed")
+    if par == "step_length" and spec.nlp.step_length is None:
+        raise SpecError("a step-length sweep needs nlp.step_length", source=spec.source,
+                        key="nlp.step_length")
+    results: list[NLPResult] = []
+    w, lam = initial_guess(nlp, spec), None
+    L0, T0 = nominal_targets(spec)
+    for k, value in enumerate(spec.sweep.values):
+        kw = {par: value}
+        if k > 0 and lam is None:          # the neighbour failed: start afresh
+            if par == "speed":
+                w = nlp.initial_guess(value * T0, T0)
+            else:
+                w = nlp.initial_guess(value, T0)
+        res = nlp.solve(w, lam_g0=None if lam is None else lam[0],
+                        lam_x0=None if lam is None else lam[1], **kw)
+        results.append(res)
+        if progress:
+            progress(f"[{k + 1}/{len(spec.sweep.values)}] {par} = {value:.4g}: "
+                     f"{res.ipopt_status}, {res.iterations} it, {res.solve_time_s:.2f} s")
+        if res.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+            w, lam = res.w, res._lam
+        else:
+            lam = None
+    return nlp, results

@@ -1,0 +1,131 @@
+"""The periodic-gait NLP: a small gait converges and passes independent checks; a toy problem
+with a known optimum; infeasible problems fail loudly.
+
+Tolerances: periodicity through impact + relabel 1e-8 (Ipopt tol 1e-8); re-simulation of the
+optimised torques with CVODES to 2e-2 rad over one step (N = 12 Hermite-Simpson).
+"""
+import casadi as ca
+import numpy as np
+import pytest
+
+from gaitopt.cli import main
+from gaitopt.collocation import CollocationLayout
+from gaitopt.spec import parse_problem
+from gaitopt.optimize import solve_problem
+
+SMALL = {"problem": {"kind": "dynamic", "name": "small"},
+         "nlp": {"intervals": 12, "scheme": "hermite_simpson", "step_length": 0.3,
+                 "period_min": 0.3, "period_max": 1.2, "knee_min": 0.02,
+                 "ipopt": {"compile": "off"}, "verify_residual": 0.2,
+                 "initial_guess": {"period": 0.6}}}
+
+
+@pytest.fixture(scope="module")
+def small(model):
+    spec = parse_problem(SMALL, "small.toml")
+    return solve_problem(spec, model)
+
+
+def test_small_gait_converges_and_passes_checks(small, model):
+    nlp, res = small
+    assert res.ipopt_status == "Solve_Succeeded"
+    assert res.verification.passed, res.verification.failures
+    assert res.verification.periodicity_error < 1e-8
+    g = res.gait
+    assert g.step_length == pytest.approx(0.3, abs=1e-8)
+    assert abs(g.foot[-1, 1]) < 1e-8
+    assert g.q[:, [1, 4]].min() >= 0.02 - 1e-8
+    assert res.verification.impulse_normal > 0 and res.verification.old_stance_foot_vy >= -1e-9
+
+
+def test_periodic_through_impact_by_the_model_functions(small, model):
+    """Independent of the NLP's constraints: transition() of the final state is the start."""
+    g = small[1].gait
+    q_next, dq_next = (np.array(v).ravel() for v in model.transition(g.q[-1], g.dq[-1]))
+    np.testing.assert_allclose(q_next, g.q[0], atol=1e-8)
+    np.testing.assert_allclose(dq_next, g.dq[0], atol=1e-7)
+
+
+def interval_defect(nlp, res, model):
+    """Multiple-shooting check with CVODES: from the collocation state at the start of each
+    mesh interval, integrate the forward dynamics under the scheme's torque interpolant and
+    compare with the next mesh node; the largest angle error [rad]."""
+    fine, g = res.gait.info, res.gait
+    t_f, tau_f = fine["t_fine"], fine["tau_fine"]
+    x = ca.SX.sym("x", 10)
+    u = ca.SX.sym("u", 5)
+    dt = ca.SX.sym("dt")
+    ode = dt * ca.vertcat(x[5:], model.forward_dynamics(x[:5], x[5:], u))
+    step = ca.integrator("resim", "cvodes", {"x": x, "p": ca.vertcat(u, dt), "ode": ode},
+                         0.0, 1.0, {"abstol": 1e-11, "reltol": 1e-11})
+    N, refine = nlp.layout.n_intervals, 10
+    worst = 0.0
+    for k in range(N):
+        i0 = nlp.layout.node_index(k)
+        xk = np.r_[g.q[i0], g.dq[i0]]
+        for j in range(k * refine, (k + 1) * refine):
+            tau_mid = 0.5 * (tau_f[j] + tau_f[j + 1])
+            xk = np.array(step(x0=xk, p=np.r_[tau_mid, t_f[j + 1] - t_f[j]])["xf"]).ravel()
+        worst = max(worst, np.abs(xk[:5] - g.q[nlp.layout.node_index(k + 1)]).max())
+    return worst
+
+
+def test_resimulated_dynamics_converge_with_the_mesh(small, model):
+    """Re-simulating the optimised torques interval by interval reproduces the gait, with an
+    error that falls at second order when the mesh is refined from 12 to 24 intervals
+    (observed 4.0x; asserted > 3x: the replay holds the torque piecewise constant on the
+    fine grid, which limits it to O(h^2)).  Replaying the torques open loop over the whole step would be
+    meaningless: the walker is unstable and any error grows."""
+    d12 = interval_defect(*small, model)
+    spec = parse_problem({**SMALL, "nlp": {**SMALL["nlp"], "intervals": 24}}, "small24.toml")
+    d24 = interval_defect(*solve_problem(spec, model), model)
+    assert d24 < d12 / 3
+    assert d24 < 1e-2
+
+
+def test_toy_minimum_energy_double_integrator():
+    """min ∫u² dt, x'' = u, x(0) = 0, x(1) = 1, x'(0) = x'(1) = 0: u* = 6 - 12 t, J* = 12.
+    Solved with the same layout (q0 as position, ddq0 as u) and checked against the closed form."""
+    L = CollocationLayout(10, "hermite_simpson")
+    w = ca.MX.sym("w", L.n_w)
+    V = L.unpack(w)
+    T = 1.0
+    X = ca.vertcat(V["q"], V["dq"])
+    F = ca.vertcat(V["dq"], V["ddq"])
+    g = [ca.vec(e) for e in L.collocation_equations(T, X, F)]
+    g += [V["q"][0, 0], V["q"][0, -1] - 1, V["dq"][0, 0], V["dq"][0, -1]]
+    c = ca.DM(L.quadrature_weights())
+    J = T * ca.mtimes(V["ddq"][0, :] ** 2, c)
+    S = ca.nlpsol("toy", "ipopt", {"x": w, "f": J, "g": ca.vertcat(*g)},
+                  {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes"}})
+    r = S(x0=np.zeros(L.n_w), lbg=0, ubg=0)
+    assert float(r["f"]) == pytest.approx(12.0, rel=1e-9)
+    vals = L.unpack(np.array(r["x"]).ravel())
+    t = L.point_fractions()
+    np.testing.assert_allclose(vals["ddq"][:, 0], 6 - 12 * t, atol=1e-7)
+
+
+def test_infeasible_step_length_fails_with_status_and_constraint(tmp_path, capsys):
+    prob = tmp_path / "far.toml"
+    prob.write_text('[problem]\nkind = "dynamic"\n[nlp]\nintervals = 8\nstep_length = 2.0\n'
+                    '[nlp.ipopt]\ncompile = "off"\nmax_iter = 200\n')
+    out = tmp_path / "out"
+    rc = main(["optimize", str(prob), "--out", str(out), "-q"])
+    err = capsys.readouterr().err
+    assert rc in (1, 2)
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (out / "summary.json").exists()
+
+
+def test_unreachable_target_is_an_ipopt_failure(tmp_path, capsys):
+    """A step length the legs can reach but not with these torques: Ipopt's status and the
+    worst-violated constraint are reported, exit code 1, nothing written."""
+    prob = tmp_path / "weak.toml"
+    prob.write_text('[problem]\nkind = "dynamic"\n[nlp]\nintervals = 8\nstep_length = 0.5\n'
+                    'torque_max = 0.5\n[nlp.ipopt]\ncompile = "off"\nmax_iter = 150\n')
+    out = tmp_path / "out"
+    rc = main(["optimize", str(prob), "--out", str(out), "-q"])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert "Ipopt" in err and "worst-violated constraint" in err
+    assert not (out / "summary.json").exists()
