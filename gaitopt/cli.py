@@ -172,6 +172,88 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0 if s["solved"] == len(s["rows"]) else 1
 
 
+def _sim_settings(args):
+    from .simulate import SimulationSettings
+    kw = {}
+    if getattr(args, "pinned_stance", False):
+        kw["stance_foot"] = "pinned"
+    if getattr(args, "exclude", None) is not None:
+        if args.exclude < 0:
+            raise SpecError("--exclude must be >= 0 s", key="--exclude")
+        kw["exclude_after_switch"] = args.exclude
+    return SimulationSettings(**kw)
+
+
+def _steps(args) -> int | None:
+    if args.steps is not None and args.steps < 1:
+        raise SpecError("--steps must be a whole number >= 1", key="--steps")
+    return args.steps
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from .control import Uncertainty, load_controller
+    from .workflows import load_reference_gait, run_simulation
+    spec = load_controller(args.controller)
+    unc = Uncertainty.case(args.uncertainty) if args.uncertainty else spec.uncertainty
+    settings, steps = _sim_settings(args), _steps(args)
+    out = _check_out_dir(args.out)
+    progress = Progress(args.quiet)
+    gait = load_reference_gait(args.gait, progress)
+    sim, s = run_simulation(spec, gait, unc, out, steps, settings, gif=args.gif)
+    progress.done()
+    print(f"{spec.name} under uncertainty {unc.name}: {s['steps_completed']} steps"
+          + (f", FELL: {s['fall_reason']}" if s["fell"] else ""))
+    mte = s["mean_tracking_error"]
+    print(f"  mean tracking error {mte if mte is None else f'{mte:.4f}'} rad"
+          f" (thesis: {s['thesis_mean_tracking_error']}), energy {s['energy_consumed']:.1f} J, "
+          f"real-time factor {s['realtime_factor']:.0f}; results in {out}/")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .control import Uncertainty, load_controller
+    from .workflows import load_reference_gait, run_compare
+    specs = [load_controller(c) for c in args.controllers]
+    cases = [c.strip() for c in args.cases.split(",") if c.strip()]
+    for c in cases:
+        Uncertainty.case(c)
+    settings, steps = _sim_settings(args), _steps(args)
+    out = _check_out_dir(args.out)
+    progress = Progress(args.quiet)
+    gait = load_reference_gait(args.gait, progress)
+    s = run_compare(specs, gait, cases, out, steps, settings, progress)
+    progress.done()
+    print(f"{'controller':<12} {'case':<6} {'steps':>5} {'mean e [rad]':>13} {'thesis':>8}  fall")
+    for r in s["rows"]:
+        mte = r["mean_tracking_error"]
+        print(f"{r['controller']:<12} {r['uncertainty']:<6} {r['steps_completed']:5d} "
+              f"{'-' if mte is None else f'{mte:.4f}':>13} "
+              f"{r['thesis_mean_tracking_error'] or '-':>8}  {r['fall_reason']}")
+    print(f"results in {out}/")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from .codegen import export_functions
+    from .control import control_law, load_controller
+    from .model import BipedModel
+    spec = load_controller(args.controller)
+    out = _check_out_dir(args.out)
+    u = spec.uncertainty
+    est = BipedModel(BipedModel().params.scaled(u.e_m, u.e_I, u.e_l, u.e_d))
+    eta = None
+    if spec.kind == "smc":
+        if isinstance(spec.eta, str):
+            raise SpecError('eta = "auto" needs a reference gait; give numbers to export',
+                            source=args.controller, key="controller.eta")
+        eta = spec.eta
+    law = control_law(spec, est, eta)
+    paths = export_functions([law], f"gaitopt_{spec.kind}", out)
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    print(f"  {law.name()}: {law}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gaitopt", description=__doc__.splitlines()[0])
     parser.add_argument("--verbose", "-v", action="store_true", help="debug logging")
@@ -204,6 +286,33 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="solve a sweep of periodic gaits with warm starts")
     common(p)
     p.set_defaults(func=cmd_sweep)
+
+    def sim_common(p):
+        p.add_argument("--gait", required=True, metavar="GAIT",
+                       help="problem file (.toml), gait.npz or result folder")
+        p.add_argument("--steps", type=int, default=None, help="steps to walk (default 10)")
+        p.add_argument("--out", required=True, metavar="DIR")
+        p.add_argument("--pinned-stance", action="store_true",
+                       help="the thesis's assumption: the stance foot never leaves the ground")
+        p.add_argument("--exclude", type=float, default=None, metavar="S",
+                       help="seconds after each heel strike left out of the mean error")
+        p.add_argument("--quiet", "-q", action="store_true")
+
+    p = sub.add_parser("simulate", help="walk N steps under a controller")
+    p.add_argument("controller", metavar="CONTROLLER.toml")
+    p.add_argument("--uncertainty", default=None, help="none | 40 | 200")
+    p.add_argument("--gif", action="store_true", help="also write an animated walk.gif")
+    sim_common(p)
+    p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser("compare", help="controllers x uncertainty cases, with the thesis's table")
+    p.add_argument("controllers", nargs="+", metavar="CONTROLLER.toml")
+    p.add_argument("--cases", default="none,40,200")
+    sim_common(p)
+    p.set_defaults(func=cmd_compare)
+    p = sub.add_parser("export", help="write the control law as standalone C + header")
+    p.add_argument("controller", metavar="CONTROLLER.toml")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.set_defaults(func=cmd_export)
     return parser
 
 

@@ -437,9 +437,13 @@ class GaitDesigner:
         m = self.model
         Q, DQ = xs[:, :5], xs[:, 5:]
         DDQ = np.array(self._ddq(xs.T)).T
+        K = np.array(m.kinetic_energy(Q.T, DQ.T)).ravel()
+        # at rest (before the start injection) the DAE defines no ddq: use the right limit
+        for k in range(len(t) - 2, -1, -1):
+            if K[k] < 1e-12 and t[k + 1] == t[k]:
+                DDQ[k] = DDQ[k + 1]
         qT, dqT, ddqT = Q.T, DQ.T, DDQ.T
         tau = np.array(m.inverse_dynamics(qT, dqT, ddqT)).T
-        K = np.array(m.kinetic_energy(qT, dqT)).ravel()
         P = np.array(m.potential_energy(qT)).ravel()
         foot = np.array(m.swing_foot(qT)).T
         res = np.array(self.gc.residual(qT, dqT, ddqT)).T

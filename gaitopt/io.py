@@ -143,4 +143,6 @@ def read_gait(path: str | Path) -> Gait:
                 K=d.get("K", zeros1), P=d.get("P", zeros1), V=d.get("V", zeros1),
                 foot=d.get("foot", np.zeros((n, 2))), injections=injections, heel_strike=heel,
                 status=str(d.get("status", "heel_strike")), source=str(d.get("source", "file")),
-                info={"file": source})
+                info={"file": source, **{k: d[k] for k in ("t_fine", "q_fine", "dq_fine",
+                                                           "ddq_fine", "tau_fine", "grf")
+                                         if k in d}})

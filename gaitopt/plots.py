@@ -154,3 +154,111 @@ def sweep_figure(rows: list[dict], xkey: str, xlabel: str) -> Figure:
         ax.grid(alpha=0.3)
     fig.tight_layout()
     return fig
+
+
+def _step_window(sim, first: int, last: int):
+    """Sample mask for steps first..last (1-based, inclusive)."""
+    bounds = list(sim.step_start) + [len(sim.t)]
+    a = bounds[min(first - 1, len(bounds) - 1)]
+    b = bounds[min(last, len(bounds) - 1)]
+    mask = np.zeros(len(sim.t), bool)
+    mask[a:b] = True
+    return mask
+
+
+def tracking_joint(sim, j: int, title: str = "") -> Figure:
+    """Joint j actual vs desired for steps 1-3 and 7-10 (Figs. 5.14-5.18 a/b)."""
+    fig = Figure(figsize=(10, 3.6))
+    for k, (a, b) in enumerate(((1, 3), (7, 10))):
+        ax = fig.add_subplot(1, 2, k + 1)
+        mask = _step_window(sim, a, b)
+        if mask.any():
+            ax.plot(sim.t[mask], sim.q[mask, j], "-", color="C0", label="actual")
+            ax.plot(sim.t[mask], sim.q_d[mask, j], ":", color="k", label="desired")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(f"q{j} [rad]")
+        ax.set_title(f"{JOINT_LABELS[j]}, steps {a}-{b}", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title or f"Tracking of {JOINT_LABELS[j]}", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def tracking_error(sims: Sequence, labels: Sequence[str], title: str = "") -> Figure:
+    """|e_0| + ... + |e_4| over time (eq. 5.1, Fig. 5.19), several runs overlaid."""
+    fig = Figure(figsize=(10, 3.6))
+    ax = fig.add_subplot()
+    for k, (sim, lab) in enumerate(zip(sims, labels)):
+        ax.plot(sim.t, sim.error, color=f"C{k}", lw=0.9, label=lab)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("tracking error Σ|e_j| [rad]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "Tracking error (eq. 5.1)")
+    fig.tight_layout()
+    return fig
+
+
+def torques(sim, title: str = "") -> Figure:
+    """Control torques over the run (Figs. 5.20a-5.24a)."""
+    fig = Figure(figsize=(10, 6.5))
+    for j in range(5):
+        ax = fig.add_subplot(5, 1, j + 1)
+        ax.plot(sim.t, sim.tau[:, j], lw=0.8, color=COLORS[j])
+        ax.set_ylabel(f"τ{j} [N m]", fontsize=8)
+        ax.grid(alpha=0.3)
+        if j < 4:
+            ax.set_xticklabels([])
+    ax.set_xlabel("time [s]")
+    fig.suptitle(title or "Control torques", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def torques_one_step(sim, step: int = 5, title: str = "") -> Figure:
+    """Torques within one step against the time since heel strike (Figs. 5.20b-5.24b)."""
+    fig = Figure(figsize=(7.5, 4.2))
+    ax = fig.add_subplot()
+    mask = _step_window(sim, step, step)
+    for j in range(5):
+        ax.plot(sim.t_ref[mask], sim.tau[mask, j], color=COLORS[j], label=f"τ{j}")
+    ax.set_xlabel("time since heel strike [s]")
+    ax.set_ylabel("torque [N m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncol=5)
+    ax.set_title(title or f"Torques within step {step}")
+    fig.tight_layout()
+    return fig
+
+
+def walk_animation(sim, joint_positions, path, fps: int = 25) -> None:
+    """Animated GIF of the controlled walk (Pillow writer), the stance foot advancing at
+    every heel strike."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    fig = Figure(figsize=(7, 3.2))
+    ax = fig.add_subplot()
+    offsets = np.zeros(len(sim.t))
+    x0 = 0.0
+    bounds = list(sim.step_start) + [len(sim.t)]
+    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+        offsets[a:b] = x0
+        if b - 1 >= a:
+            x0 += float(np.array(joint_positions(sim.q[b - 1]))[0, 5])
+    frames = np.arange(0, len(sim.t), max(1, int(round(1.0 / fps / max(np.median(np.diff(sim.t)), 1e-4)))))
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_xlim(-0.5, x0 + 0.5)
+    ax.set_ylim(-0.05, 1.3)
+    ax.set_aspect("equal")
+    stance, = ax.plot([], [], "-", color="C0", lw=2)
+    swing, = ax.plot([], [], "--", color="C3", lw=2)
+
+    def draw(i):
+        P = np.array(joint_positions(sim.q[i]))
+        P[0] += offsets[i]
+        stance.set_data(P[0, [0, 1, 2, 3]], P[1, [0, 1, 2, 3]])
+        swing.set_data(P[0, [2, 4, 5]], P[1, [2, 4, 5]])
+        return stance, swing
+
+    anim = FuncAnimation(fig, draw, frames=frames, blit=False)
+    anim.save(str(path), writer=PillowWriter(fps=fps))

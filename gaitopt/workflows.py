@@ -160,3 +160,132 @@ def run_sweep(spec: ProblemSpec, out: Path, progress=None) -> dict:
                "compiled": nlp.compiled}
     io.write_json(out / "summary.json", summary)
     return summary
+
+
+# ---------------------------------------------------------------- control
+THESIS_TRACKING = {"ctc": {"none": 0.0331, "40": 0.0386, "200": 0.049},
+                   "smc": {"none": 0.018, "40": 0.0195, "200": 0.037}}
+
+
+def load_reference_gait(arg: str, progress=None) -> Gait:
+    """A reference Gait from a result folder / gait.npz, or from a problem file (designed
+    with IDAS or solved as an NLP)."""
+    from .errors import SolverError
+    from .io import read_gait
+    from .spec import load_problem
+    path = Path(arg)
+    if path.is_dir() or path.suffix == ".npz":
+        return read_gait(path)
+    if path.suffix != ".toml":
+        raise SpecError("expected a problem file (.toml), a gait.npz or a result folder",
+                        source=arg)
+    spec = load_problem(path)
+    if spec.kind == "design":
+        gait = design_gait(spec, BipedModel(spec.params), progress=progress)
+        if not gait.completed:
+            raise SolverError(f"{arg}: the designed step did not complete ({gait.reason})")
+        return gait
+    from .optimize import solve_problem
+    nlp, res = solve_problem(spec)
+    if not res.success:
+        raise SolverError(f"{arg}: Ipopt {res.ipopt_status}; worst-violated constraint "
+                          f"{res.worst_constraint[0]} ({res.worst_constraint[1]:.3g})")
+    return res.gait
+
+
+def sim_summary(sim, spec, closed_loop) -> dict:
+    m = sim.metrics
+    thesis = THESIS_TRACKING.get(spec.kind, {}).get(sim.uncertainty.name)
+    return {
+        "controller": spec.name,
+        "uncertainty": sim.uncertainty.as_dict(),
+        "steps_completed": sim.steps_completed,
+        "fell": sim.fell,
+        "fall_reason": sim.fall_reason,
+        "mean_tracking_error": m["mean_tracking_error"],
+        "rms_tracking_error": m["rms_tracking_error"],
+        "peak_torque": m["peak_torque"],
+        "energy_consumed": m["energy_consumed"],
+        "step_periods": m["step_periods"],
+        "wall_time_s": sim.wall_time_s,
+        "realtime_factor": m["realtime_factor"],
+        # further figures
+        "kind": spec.kind,
+        "lambda": spec.lam,
+        "alpha": spec.alpha if spec.kind == "smc" else None,
+        "eta": None if sim.eta is None else list(sim.eta),
+        "control_period": spec.control_period,
+        "mean_tracking_error_per_step": m["mean_tracking_error_per_step"],
+        "max_tracking_error": m["max_tracking_error"],
+        "heel_strike_state_change": m["heel_strike_state_change"],
+        "stance_normal_force_min": m["stance_normal_force_min"],
+        "stance_foot": m["stance_foot"],
+        "exclude_after_switch_s": m["exclude_after_switch_s"],
+        "compiled": sim.compiled,
+        "reference_period": closed_loop.gait.step_period,
+        "thesis_mean_tracking_error": thesis,
+    }
+
+
+def write_sim_results(out: Path, sim, spec, closed_loop, gif: bool = False) -> dict:
+    summary = sim_summary(sim, spec, closed_loop)
+    io.write_npz(out / "sim.npz", t=sim.t, q=sim.q, dq=sim.dq, tau=sim.tau, q_d=sim.q_d,
+                 error=sim.error, t_ref=sim.t_ref, step_start=sim.step_start,
+                 step_times=sim.step_times)
+    label = f"{spec.name}, uncertainty {sim.uncertainty.name}"
+    for j in range(5):
+        io.save_figure(plots.tracking_joint(sim, j, f"{label}: q{j}"), out / f"q{j}.png")
+    io.save_figure(plots.tracking_error([sim], [label]), out / "tracking_error.png")
+    io.save_figure(plots.torques(sim, f"Control torques, {label}"), out / "torques.png")
+    io.save_figure(plots.torques_one_step(sim, min(5, max(1, sim.steps_completed))),
+                   out / "torques_one_step.png")
+    if gif:
+        tmp = out / ".walk.gif.tmp.gif"
+        plots.walk_animation(sim, closed_loop.model.joint_positions, tmp)
+        import os
+        os.replace(tmp, out / "walk.gif")
+    io.write_json(out / "summary.json", summary)
+    return summary
+
+
+def run_simulation(spec, gait: Gait, uncertainty, out: Path, steps: int | None = None,
+                   settings=None, gif: bool = False, model: BipedModel | None = None):
+    from .simulate import ClosedLoop
+    model = model or BipedModel()
+    cl = ClosedLoop(model, spec, gait, uncertainty, settings)
+    sim = cl.run(steps)
+    return sim, write_sim_results(Path(out), sim, spec, cl, gif=gif)
+
+
+def run_compare(specs, gait: Gait, cases, out: Path, steps: int | None = None,
+                settings=None, progress=None) -> dict:
+    from .control import Uncertainty
+    from .simulate import ClosedLoop
+    out = Path(out)
+    model = BipedModel()
+    rows, sims, labels = [], [], []
+    for spec in specs:
+        for case in cases:
+            if progress:
+                progress(f"simulating {spec.name} under uncertainty {case}")
+            cl = ClosedLoop(model, spec, gait, Uncertainty.case(case), settings)
+            sim = cl.run(steps)
+            s = write_sim_results(out / f"{spec.name}_{case}", sim, spec, cl)
+            rows.append({"controller": spec.name, "kind": spec.kind, "uncertainty": case,
+                         "steps_completed": s["steps_completed"], "fell": s["fell"],
+                         "fall_reason": s["fall_reason"],
+                         "mean_tracking_error": s["mean_tracking_error"],
+                         "thesis_mean_tracking_error": s["thesis_mean_tracking_error"],
+                         "rms_tracking_error": s["rms_tracking_error"],
+                         "energy_consumed": s["energy_consumed"],
+                         "stance_normal_force_min": s["stance_normal_force_min"],
+                         "realtime_factor": s["realtime_factor"]})
+            sims.append(sim)
+            labels.append(f"{spec.name} / {case}")
+    io.save_figure(plots.tracking_error(sims, labels, "Tracking error, all runs"),
+                   out / "tracking_error.png")
+    header = list(rows[0].keys())
+    io.write_csv(out / "compare.csv", header, [[r[h] for h in header] for r in rows])
+    summary = {"rows": rows, "reference_period": gait.step_period}
+    io.write_json(out / "summary.json", summary)
+    return summary

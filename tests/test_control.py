@@ -1,0 +1,170 @@
+"""Controllers and the hybrid closed loop (thesis ch. 4, §5.3).
+
+Tolerances: CTC error against the analytic critically damped solution 1e-6 rad (RK4,
+torque recomputed at every stage); generated C against in-process 1e-10.
+"""
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from gaitopt import codegen
+from gaitopt.control import (ControllerSpec, Uncertainty, control_law, load_controller,
+                             parse_controller, reference_function)
+from gaitopt.optimize import solve_problem
+from gaitopt.simulate import ClosedLoop, SimulationSettings
+from gaitopt.spec import parse_problem
+
+SMOOTH = {"problem": {"kind": "dynamic"},
+          "nlp": {"intervals": 12, "step_length": 0.3, "period_min": 0.3, "period_max": 1.2,
+                  "knee_min": 0.02, "clearance": 0.03, "verify_residual": 0.2,
+                  "ipopt": {"compile": "off"}, "initial_guess": {"period": 0.6}}}
+
+
+@pytest.fixture(scope="module")
+def smooth_gait(model):
+    nlp, res = solve_problem(parse_problem(SMOOTH, "smooth.toml"), model)
+    assert res.success, res.verification.failures
+    return res.gait
+
+
+def run_phase(cl: ClosedLoop, x0, duration, Tf):
+    """Step the control period Function by hand (no heel strike) and return samples."""
+    xs, zs, ts = [np.asarray(x0, float)], [np.zeros(5)], [0.0]
+    x, z = xs[0], zs[0]
+    for k in range(int(round(duration / Tf))):
+        out = cl.period_fn(x, z, k * Tf, Tf)
+        x, z = np.array(out[0]).ravel(), np.array(out[1]).ravel()
+        xs.append(x)
+        zs.append(z)
+        ts.append((k + 1) * Tf)
+    return np.array(ts), np.array(xs), np.array(zs)
+
+
+def test_computed_torque_error_follows_the_linear_error_dynamics(model, smooth_gait):
+    """Exact model, torque recomputed at every RK4 stage: the closed loop is
+    q'' = ddq_d - 2λ (q' - dq_d) - λ² (q - q_d), linear in q, so the difference δ between a
+    perturbed and an unperturbed run obeys δ'' + 2λ δ' + λ² δ = 0 exactly:
+    δ(t) = (δ0 + (δ'0 + λ δ0) t) e^{-λt}.  (Comparing with q_d directly would also measure
+    the interpolated reference's own inconsistency between q_d, dq_d and ddq_d.)"""
+    spec = ControllerSpec(name="ctc", kind="ctc", lam=20.0, control_period=0.001)
+    cl = ClosedLoop(model, spec, smooth_gait, Uncertainty.case("none"),
+                    SimulationSettings(hold=False, substeps=4, compile=False))
+    q0, dq0, _ = smooth_gait.sample(0.0)
+    e0 = np.array([0.02, -0.01, 0.015, -0.02, 0.01])
+    de0 = np.array([0.1, 0.0, -0.1, 0.05, 0.0])
+    ts, xs, _ = run_phase(cl, np.r_[q0 + e0, dq0 + de0], 0.3, spec.control_period)
+    _, xs_ref, _ = run_phase(cl, np.r_[q0, dq0], 0.3, spec.control_period)
+    lam = spec.lam
+    analytic = (e0 + np.outer(ts, de0 + lam * e0)) * np.exp(-lam * ts)[:, None]
+    np.testing.assert_allclose(xs[:, :5] - xs_ref[:, :5], analytic, atol=1e-6)
+    assert np.abs(analytic[-1]).max() < 0.05 * np.abs(e0).max()      # it really decayed
+
+
+def test_sliding_variable_enters_and_stays_in_the_boundary_layer(model, smooth_gait):
+    """Under 40 % uncertainty with η from the model error bound, |r_i| ends up below the
+    boundary layer of §4.5.1: β_i = ln((1 + μ_i) / (1 - μ_i)) / (2α), μ_i = max|Δ_i| / η_i."""
+    spec = ControllerSpec(name="smc", kind="smc", lam=15.0, alpha=0.2)
+    unc = Uncertainty.case("40")
+    cl = ClosedLoop(model, spec, smooth_gait, unc, SimulationSettings(compile=False))
+    q0, dq0, _ = smooth_gait.sample(0.0)
+    x0 = np.r_[q0 + 0.05, dq0]
+    ts, xs, zs = run_phase(cl, x0, 0.7 * smooth_gait.step_period, spec.control_period)
+    ref = cl.reference
+    r = []
+    for t, x, z in zip(ts, xs, zs):
+        qd, dqd, ddqd = ref(t)
+        r.append(np.array(cl.law(x[:5], x[5:], z, qd, dqd, ddqd)[2]).ravel())
+    r = np.abs(np.array(r))
+    delta = (cl.eta - spec.eta_floor) / spec.eta_safety
+    mu = np.minimum(delta / cl.eta, 0.999)
+    beta = np.log((1 + mu) / (1 - mu)) / (2 * spec.alpha)
+    assert r[0].max() > 0.5                       # it starts outside (initial error 0.05 rad)
+    settled = ts > 0.3 * smooth_gait.step_period
+    assert np.all(r[settled] <= beta[None, :] + 1e-9)
+
+
+def test_generated_closed_loop_matches_in_process(model, smooth_gait, rng):
+    if codegen.find_compiler() is None:
+        pytest.skip("no C compiler")
+    spec = load_controller("controllers/smc.toml")
+    a = ClosedLoop(model, spec, smooth_gait, Uncertainty.case("40"),
+                   SimulationSettings(compile=False))
+    b = ClosedLoop(model, spec, smooth_gait, Uncertainty.case("40"),
+                   SimulationSettings(compile=True))
+    assert b.compiled and not a.compiled
+    q0, dq0, _ = smooth_gait.sample(0.0)
+    for _ in range(5):
+        x = np.r_[q0, dq0] + rng.normal(scale=0.05, size=10)
+        z = rng.normal(scale=0.01, size=5)
+        t = rng.uniform(0, smooth_gait.step_period)
+        for oa, ob in zip(a.period_fn(x, z, t, 0.002), b.period_fn(x, z, t, 0.002)):
+            np.testing.assert_allclose(np.array(ob), np.array(oa), rtol=1e-10, atol=1e-10)
+
+
+def test_heel_strike_impact_and_relabel_happen_in_the_loop(model, smooth_gait):
+    spec = load_controller("controllers/ctc.toml")
+    sim = ClosedLoop(model, spec, smooth_gait, Uncertainty.case("none")).run(3)
+    assert sim.steps_completed == 3 and not sim.fell
+    for k, x_hs in enumerate(sim.heel_strike_states[:-1]):   # the last step has no successor
+        q_hs, dq_hs = x_hs[:5], x_hs[5:]
+        assert abs(float(model.swing_foot(q_hs)[1])) < 1e-8          # on the ground
+        dq_plus, F, v_base = (np.array(v).ravel() for v in model.impact_full(q_hs, dq_hs))
+        v_foot = np.array(model.swing_foot_velocity(q_hs, dq_plus)).ravel() + v_base
+        np.testing.assert_allclose(v_foot, 0, atol=1e-10)             # plastic impact
+        start = sim.step_start[k + 1]
+        np.testing.assert_allclose(sim.q[start], model.R @ q_hs, atol=1e-12)   # legs swapped
+        np.testing.assert_allclose(sim.dq[start], model.R @ dq_plus, atol=1e-10)
+
+
+def test_periodic_reference_with_exact_model_tracks_closely(model, smooth_gait):
+    """With a truly periodic reference and the exact model, computed torque's error is small
+    (unlike the thesis's 0.0331 rad with its non-repeatable reference)."""
+    sim = ClosedLoop(model, load_controller("controllers/ctc.toml"), smooth_gait,
+                     Uncertainty.case("none")).run(5)
+    assert sim.steps_completed == 5
+    assert sim.metrics["mean_tracking_error"] < 0.01
+
+
+def test_zero_gain_controller_is_reported_as_a_fall(model, smooth_gait):
+    spec = ControllerSpec(name="weak", kind="ctc", lam=1e-3)
+    sim = ClosedLoop(model, spec, smooth_gait, Uncertainty.case("200")).run(10)
+    assert sim.fell and sim.fall_reason
+    assert sim.steps_completed < 10
+
+
+def test_estimated_model_is_the_scaled_model(model, smooth_gait):
+    unc = Uncertainty.case("200")
+    cl = ClosedLoop(model, load_controller("controllers/ctc.toml"), smooth_gait, unc,
+                    SimulationSettings(compile=False))
+    p, e = model.params, cl.estimated.params
+    np.testing.assert_allclose(e.m, np.array(p.m) * 3.0)
+    np.testing.assert_allclose(e.I, np.array(p.I) * 3.0)
+    np.testing.assert_allclose(e.l, np.array(p.l) * 1.1)
+    np.testing.assert_allclose(e.d, np.array(p.d) * 1.1)
+    q = smooth_gait.q[3]
+    assert not np.allclose(np.array(cl.estimated.mass_matrix(q)), np.array(model.mass_matrix(q)))
+
+
+@pytest.mark.parametrize("path", ["controllers/ctc.toml", "controllers/smc.toml",
+                                  "controllers/smc-robust.toml"])
+def test_controller_files_validate(path):
+    spec = load_controller(path)
+    assert spec.kind in ("ctc", "smc") and spec.lam > 0
+
+
+@pytest.mark.parametrize("data,key", [
+    ({"controller": {"kind": "pid", "lambda": 1.0}}, "controller.kind"),
+    ({"controller": {"kind": "ctc"}}, "controller.lambda"),
+    ({"controller": {"kind": "ctc", "lambda": -3.0}}, "controller.lambda"),
+    ({"controller": {"kind": "smc", "lambda": 1.0, "eta": [1, 2]}}, "controller.eta"),
+    ({"controller": {"kind": "smc", "lambda": 1.0}, "uncertainty": {"case": "huge"}},
+     "uncertainty.case"),
+    ({"controller": {"kind": "ctc", "lambda": 1.0, "gain": 2}}, "controller.gain"),
+])
+def test_bad_controller_tables(data, key):
+    from gaitopt import SpecError
+    with pytest.raises(SpecError) as err:
+        parse_controller(data, "bad.toml")
+    assert key in str(err.value) and "bad.toml" in str(err.value)
