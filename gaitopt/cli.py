@@ -254,6 +254,31 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    import time
+    from .reproduce import run_reproduce
+    out = _check_out_dir(args.out)
+    progress = Progress(args.quiet, interval=0.0)
+    t0 = time.perf_counter()
+    s = run_reproduce(out, quick=args.quick, progress=progress)
+    progress.done()
+    print(f"report: {out}/index.html and {out}/REPORT.md ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import format_table, run_bench
+    from . import io
+    progress = Progress(args.quiet, interval=0.0)
+    result = run_bench(progress)
+    progress.done()
+    print(format_table(result))
+    if args.out:
+        io.write_json(Path(args.out), result)
+        print(f"wrote {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gaitopt", description=__doc__.splitlines()[0])
     parser.add_argument("--verbose", "-v", action="store_true", help="debug logging")
@@ -309,6 +334,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cases", default="none,40,200")
     sim_common(p)
     p.set_defaults(func=cmd_compare)
+    p = sub.add_parser("reproduce", help="thesis chapter 5 in one command, as a report")
+    p.add_argument("--out", default="results", metavar="DIR", help="default: results/")
+    p.add_argument("--quick", action="store_true", help="coarse meshes, fewer steps (CI)")
+    p.add_argument("--quiet", "-q", action="store_true")
+    p.set_defaults(func=cmd_reproduce)
+    p = sub.add_parser("bench", help="time the hot paths beside reference implementations")
+    p.add_argument("--out", default=None, metavar="FILE.json")
+    p.add_argument("--quiet", "-q", action="store_true")
+    p.set_defaults(func=cmd_bench)
     p = sub.add_parser("export", help="write the control law as standalone C + header")
     p.add_argument("controller", metavar="CONTROLLER.toml")
     p.add_argument("--out", required=True, metavar="DIR")

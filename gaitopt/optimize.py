@@ -45,7 +45,11 @@ def initial_guess(nlp: GaitNLP, spec: ProblemSpec) -> np.ndarray:
         return nlp.initial_guess(L, T)
     if g.source == "file":
         from .io import read_gait
-        return nlp.guess_from_gait(read_gait(g.file))
+        try:
+            return nlp.guess_from_gait(read_gait(g.file))
+        except SpecError as exc:
+            raise SpecError(f"initial-guess gait {g.file}: {exc.detail}", source=spec.source,
+                            key="nlp.initial_guess.file") from None
     from .design import design_gait
     try:
         dspec = load_problem(g.problem)

@@ -144,10 +144,10 @@ def sweep_figure(rows: list[dict], xkey: str, xlabel: str) -> Figure:
                                     ("energy_input", "positive work per step [J]"))):
         ax = fig.add_subplot(1, 3, i + 1)
         ax.plot(x, [r[key] for r in ok], "o-")
-        bad = [r for r in rows if r["status"] != "solved"]
+        bad = [r for r in rows if r["status"] != "solved" and r[key] is not None]
         if bad:
             ax.plot([r[xkey] for r in bad], [r[key] for r in bad], "x", color="C3",
-                    label="not verified")
+                    label="not solved / not verified")
             ax.legend(fontsize=7)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(lab)

@@ -1,0 +1,171 @@
+"""``gaitopt bench``: timings of the hot paths, each beside a reference implementation.
+
+Measured in one run on this machine: model build; one evaluation of D, h, G together
+(generated C vs the in-process CasADi VM); one designed step (IDAS); walk-0.4m build and
+solve (compiled NLP vs in-process); ten steps of sliding-mode walking (compiled closed loop
+vs a NumPy + scipy.integrate.solve_ivp loop); one controller evaluation in generated C;
+a 13-speed sweep against one cold solve.
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from . import codegen
+
+
+def _median_time(fn: Callable[[], object], repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def _per_call_us(fn: ca.Function, args: list[np.ndarray], n: int = 20000) -> float:
+    from .simulate import _BufferedCall
+    call = _BufferedCall(fn)
+    call(*args)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        call.trigger()
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def _solve_ivp_loop(model, law, reference_gait, spec, steps: int) -> tuple[float, float, int]:
+    """The same closed loop written plainly: NumPy state, scipy's solve_ivp (RK45) over each
+    control period, torque from the in-process control law, heel strike by sign change."""
+    from scipy.integrate import solve_ivp
+    f = model.forward_dynamics
+    Tf = spec.control_period
+    T_ref = reference_gait.step_period
+    q0, dq0, _ = reference_gait.sample(0.0)
+    x, z = np.r_[q0, dq0], np.zeros(5)
+    t, t0, done = 0.0, 0.0, 0
+    wall0 = time.perf_counter()
+    while done < steps and t - t0 < 2 * T_ref:
+        qd, dqd, ddqd = (v for v in reference_gait.sample(t - t0))
+        if spec.kind == "smc":
+            tau, e, _ = law(x[:5], x[5:], z, qd, dqd, ddqd)
+            e = np.array(e).ravel()
+        else:
+            tau = law(x[:5], x[5:], qd, dqd, ddqd)
+            e = x[:5] - qd
+        tau = np.array(tau).ravel()
+        sol = solve_ivp(lambda _t, xx: np.r_[xx[5:], np.array(f(xx[:5], xx[5:], tau)).ravel()],
+                        (0.0, Tf), x, rtol=1e-8, atol=1e-10)
+        x = sol.y[:, -1]
+        z = z + Tf * e
+        t += Tf
+        foot = np.array(model.swing_foot(x[:5])).ravel()
+        if t - t0 > 0.5 * T_ref and foot[1] <= 0 and foot[0] > 0:
+            qp, dqp = model.transition(x[:5], x[5:])
+            x = np.r_[np.array(qp).ravel(), np.array(dqp).ravel()]
+            z = np.zeros(5)
+            t0 = t
+            done += 1
+    return time.perf_counter() - wall0, t, done
+
+
+def run_bench(progress: Callable[[str], None] | None = None) -> dict:
+    from .control import Uncertainty, control_law, load_controller
+    from .design import design_gait
+    from .model import BipedModel, THESIS_INITIAL_POSTURE
+    from .optimize import initial_guess, build_nlp
+    from .reproduce import repo_dir
+    from .simulate import ClosedLoop, SimulationSettings
+    from .spec import load_problem
+    say = progress or (lambda m: None)
+    P, C = repo_dir("problems"), repo_dir("controllers")
+    rows: list[dict] = []
+
+    def row(name, value, unit, reference=None, ref_name=""):
+        r = {"benchmark": name, "value": value, "unit": unit, "reference": reference,
+             "reference_name": ref_name,
+             "ratio": (reference / value) if reference and value else None}
+        rows.append(r)
+        say(f"{name}: {value:.4g} {unit}" + (f" (reference {reference:.4g} {unit})"
+                                            if reference else ""))
+
+    say("model build")
+    row("BipedModel build", _median_time(BipedModel, 5) * 1e3, "ms")
+    model = BipedModel()
+    q = np.array(THESIS_INITIAL_POSTURE)
+    qs, dqs = ca.SX.sym("q", 5), ca.SX.sym("dq", 5)
+    terms = ca.Function("dynamics_terms", [qs, dqs],
+                        [model.mass_matrix(qs), model.bias(qs, dqs), model.gravity(qs)])
+    compiled = codegen.compile_functions([terms], "bench_terms", flags=("-O2",))["dynamics_terms"]
+    args = [q, np.full(5, 0.3)]
+    row("D, h, G one evaluation (generated C)", _per_call_us(compiled, args), "µs",
+        _per_call_us(terms, args), "in-process CasADi VM")
+
+    say("designed step")
+    spec4 = load_problem(P / "thesis-case4.toml")
+    design_gait(spec4, model)
+    row("one designed step (IDAS, thesis case 4)",
+        _median_time(lambda: design_gait(spec4, model), 3), "s")
+
+    say("walk-0.4m")
+    spec = load_problem(P / "walk-0.4m.toml")
+    t0 = time.perf_counter()
+    nlp = build_nlp(spec, model)
+    build = time.perf_counter() - t0
+    w0 = initial_guess(nlp, spec)
+    res = nlp.solve(w0)
+    solve = _median_time(lambda: nlp.solve(w0), 3)
+    spec_ip = load_problem(P / "walk-0.4m.toml", ['nlp.ipopt.compile="off"'])
+    nlp_ip = build_nlp(spec_ip, model)
+    solve_ip = _median_time(lambda: nlp_ip.solve(w0), 1)
+    row("walk-0.4m build (compiled NLP, cache warm)" if nlp.compiled else "walk-0.4m build",
+        build, "s")
+    row(f"walk-0.4m solve ({res.iterations} Ipopt iterations, compiled: {nlp.compiled})",
+        solve, "s", solve_ip, "in-process MX functions")
+
+    say("ten steps of SMC walking")
+    smc = load_controller(C / "smc-robust.toml")
+    walk_ref = res.gait
+    cl = ClosedLoop(model, smc, walk_ref, Uncertainty.case("40"), SimulationSettings())
+    sim = cl.run(10)
+    wall = _median_time(lambda: cl.run(10), 3)
+    sim_time = sim.metrics["simulated_time_s"]
+    ref_wall, ref_time, ref_done = _solve_ivp_loop(model, cl.law, walk_ref, smc, 2)
+    per_sim_s = wall / sim_time
+    ref_per_sim_s = ref_wall / ref_time
+    row(f"SMC walking, wall time per simulated second ({sim.steps_completed} steps, "
+        f"compiled: {cl.compiled})", per_sim_s, "s/s", ref_per_sim_s,
+        "NumPy + solve_ivp loop")
+    row("SMC walking, real-time factor", sim_time / wall, "x")
+
+    say("controller evaluation")
+    law = control_law(smc, cl.estimated, cl.eta)
+    law_c = codegen.compile_functions([law], "bench_law", flags=("-O2",))[law.name()]
+    qd, dqd, ddqd = walk_ref.sample(0.1)
+    largs = [q, np.zeros(5), np.zeros(5), qd, dqd, ddqd]
+    row("one SMC evaluation (generated C)", _per_call_us(law_c, largs), "µs",
+        _per_call_us(law, largs), "in-process CasADi VM")
+
+    say("13-speed sweep")
+    from .optimize import sweep
+    sspec = load_problem(P / "sweep-speeds.toml")
+    snlp = build_nlp(sspec, model)
+    cold = _median_time(lambda: snlp.solve(initial_guess(snlp, sspec)), 1)
+    t0 = time.perf_counter()
+    _, results = sweep(sspec, model)
+    total = time.perf_counter() - t0
+    solved = sum(r.success for r in results)
+    row(f"13-speed sweep ({solved}/13 verified), total", total, "s", 5 * cold,
+        "5x one cold solve")
+    return {"rows": rows}
+
+
+def format_table(result: dict) -> str:
+    lines = [f"{'benchmark':<66} {'value':>10} {'unit':<5} {'reference':>10}  ratio"]
+    for r in result["rows"]:
+        ref = "" if r["reference"] is None else f"{r['reference']:10.4g}"
+        ratio = "" if r["ratio"] is None else f"{r['ratio']:.1f}x ({r['reference_name']})"
+        lines.append(f"{r['benchmark']:<66} {r['value']:10.4g} {r['unit']:<5} {ref:>10}  {ratio}")
+    return "\n".join(lines)

@@ -1,0 +1,227 @@
+"""``gaitopt reproduce``: thesis chapter 5 in one command, as a report.
+
+Stages: the four designed gaits (§5.2) and their energy comparison; the constant-energy
+NLP at the fast speed; a speed sweep of periodic gaits; the benchmark periodic gait;
+both controllers x the three uncertainty cases on the thesis-style and on the periodic
+reference (§5.3); an animated walk.  Every stage's failure is recorded in the report,
+never raised.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import io
+from .control import load_controller
+from .errors import SolverError, SpecError
+from .report import Report, verdict
+from .spec import load_problem
+
+log = logging.getLogger(__name__)
+
+THESIS_END_POSTURE = [-0.114, 0.172, -0.286, -0.141, 0.100]
+
+
+def repo_dir(name: str) -> Path:
+    """``problems/`` or ``controllers/`` of the source checkout gaitopt runs from."""
+    path = Path(__file__).resolve().parent.parent / name
+    if not path.is_dir():
+        raise SpecError(f"cannot find the {name}/ folder next to the package; run gaitopt "
+                        "from a source checkout (pip install -e .)", source=str(path))
+    return path
+
+
+def run_reproduce(out: Path, quick: bool = False,
+                  progress: Callable[[str], None] | None = None) -> dict:
+    from .simulate import SimulationSettings
+    from .workflows import (run_compare, run_energy_comparison, run_simulation, run_sweep,
+                            write_nlp_results)
+    from .optimize import solve_problem
+    say = progress or (lambda m: None)
+    out = Path(out)
+    t_start = time.perf_counter()
+    P, C = repo_dir("problems"), repo_dir("controllers")
+    nlp_over = (['nlp.intervals=16', 'nlp.ipopt.compile="off"', 'nlp.ipopt.max_iter=400']
+                if quick else [])
+    steps = 4 if quick else 10
+    rep = Report("gaitopt reproduces thesis chapter 5" + (" (quick run)" if quick else ""))
+    summary: dict = {"quick": quick}
+    rep.para("Every number below was computed by this run of gaitopt "
+             f"({'coarse meshes, fewer steps' if quick else 'full resolution'}). "
+             "Where gaitopt and the thesis differ, the verdict says why.")
+
+    # ---------------------------------------------------------- 5.2 designs
+    say("[1/6] designing the four thesis gaits (IDAS) and comparing energy")
+    specs = [load_problem(P / f"thesis-case{k}.toml") for k in (1, 2, 3, 4)]
+    energy = run_energy_comparison(specs, out / "design")
+    rows = energy["rows"]
+    summary["design"] = energy
+    fast = rows[-1]
+    case4 = (out / "design" / "thesis-case4" / "summary.json")
+    import json
+    s4 = json.loads(case4.read_text())
+    q_end = s4["q_end_relabelled"]
+    posture_diff = float(np.max(np.abs(np.array(q_end) - THESIS_END_POSTURE)))
+    rep.heading("Gait design from the constraint functions (§5.2)")
+    rep.para("The constant-energy DAE (S1..S5 with Hurmuzlu's stabilisation) is integrated with "
+             "SUNDIALS IDAS. It is singular at rest and runs into impasse points; gaitopt locates "
+             "each one and injects energy into the swing leg there (policy restore_monitor). "
+             "The start energy of each case was found by gaitopt's start-energy search.")
+    rep.table(["case", "Vp [m/s]", "status", "step period [s]", "start input [J]",
+               "mid-step input [J]", "total input [J]", "repeatability error [rad]"],
+              [[r["problem"], r["speed"], r["status"], r["step_period"], r["energy_input_start"],
+                r["energy_input_mid_step"], r["energy_input"], r["repeatability_error"]]
+               for r in rows])
+    mids = [r["energy_input_mid_step"] for r in rows]
+    claims = [
+        ["step period at Vp = 1.4502 m/s", "≈ 0.32 s", f"{fast['step_period']:.3f} s",
+         verdict(abs(fast["step_period"] - 0.32) < 0.02, "")],
+        ["end posture (after relabel), fast case", str(THESIS_END_POSTURE), q_end,
+         verdict(posture_diff < 0.03, f"largest difference {posture_diff:.3f} rad; the thesis's "
+                 "injections are unknown, gaitopt's are chosen by its policy")],
+        ["repeatability (fast case)", "end posture close to the start",
+         f"{fast['repeatability_error']:.3f} rad",
+         verdict(fast["repeatability_error"] < 0.05, "")],
+        ["energy input at the start, every speed", "yes",
+         "yes" if all(r["energy_input_start"] > 0 for r in rows) else "no",
+         verdict(all(r["energy_input_start"] > 0 for r in rows),
+                 "the DAE is singular at rest (∂V/∂q̇ = D q̇ = 0), so it must be")],
+        ["second, mid-step input only for fast walking", "yes",
+         ", ".join(f"{r['speed']}: {m:.1f} J" for r, m in zip(rows, mids)),
+         verdict(mids[0] < 0.1 * mids[-1], "gaitopt needs mid-step input at every speed: "
+                 "with S1-S4 held exactly, impasse points appear at all four speeds")],
+        ["energy input grows with speed", "yes",
+         ", ".join(f"{r['energy_input']:.1f}" for r in rows) + " J",
+         verdict(energy["energy_input_grows_with_speed"], "")],
+    ]
+    rep.table(["thesis claim", "thesis", "gaitopt", "verdict"], claims)
+    summary["claims"] = {"design": claims}
+    rep.figure("design/energy_comparison.png", "Energy profiles of the four cases (Figs. 5.10-5.13)")
+    rep.figure("design/thesis-case4/angles.png", "Joint angles, fast case (Fig. 5.7)")
+    rep.figure("design/thesis-case4/velocities.png", "Joint velocities, fast case (Fig. 5.8)")
+    rep.figure("design/thesis-case4/stick.png", "Stick figure, fast case (Fig. 5.9)")
+
+    # ------------------------------------------------- constant-energy NLP
+    say("[2/6] constant-energy NLP at the fast speed")
+    rep.heading("The least energy input the thesis's constraints allow (NLP)")
+    try:
+        spec = load_problem(P / "constant-energy-case4.toml", nlp_over)
+        nlp, res = solve_problem(spec)
+        ce = write_nlp_results(out / "constant_energy", spec, nlp, res)
+        summary["constant_energy"] = {k: ce[k] for k in ("status", "ipopt_status", "objective",
+                                                          "step_period", "energy_input")}
+        rep.para(f"Ipopt: {ce['ipopt_status']} ({ce['iterations']} iterations); positive energy "
+                 f"input {ce['objective_terms']['positive_energy']:.2f} J over a "
+                 f"{ce['step_period']:.3f} s step, against {fast['energy_input']:.2f} J put in by "
+                 "the DAE's injection policy. Status: " + ce["status"] + ".")
+        rep.figure("constant_energy/energy.png", "Energy profile of the least-energy profile")
+    except (SolverError, SpecError, RuntimeError) as exc:
+        summary["constant_energy"] = {"status": "failed", "reason": str(exc)}
+        rep.para(f"failed: {exc}")
+
+    # --------------------------------------------------------------- sweep
+    say("[3/6] speed sweep of periodic gaits")
+    rep.heading("Periodic gaits across speeds (NLP sweep with warm starts)")
+    sweep_over = nlp_over + (["sweep.start=0.6", "sweep.stop=1.2", "sweep.count=4"]
+                             if quick else [])
+    try:
+        sw = run_sweep(load_problem(P / "sweep-speeds.toml", sweep_over), out / "sweep")
+        summary["sweep"] = sw
+        rep.table(["speed [m/s]", "status", "T [s]", "L [m]", "cost of transport",
+                   "positive work [J]", "solve [s]"],
+                  [[r["speed"], r["status"], r["step_period"], r["step_length"],
+                    r["cost_of_transport"], r["energy_input"], r["solve_time_s"]]
+                   for r in sw["rows"]])
+        rep.figure("sweep/sweep.png", "Cost of transport, step period and work against speed")
+        rep.figure("sweep/energy_profiles.png", "Energy profiles across speeds")
+    except (SolverError, SpecError, RuntimeError) as exc:
+        summary["sweep"] = {"status": "failed", "reason": str(exc)}
+        rep.para(f"failed: {exc}")
+
+    # ------------------------------------------------------ periodic gait
+    say("[4/6] the benchmark periodic gait (walk-0.4m)")
+    periodic = None
+    try:
+        spec = load_problem(P / "walk-0.4m.toml", nlp_over)
+        nlp, res = solve_problem(spec)
+        wk = write_nlp_results(out / "walk-0.4m", spec, nlp, res)
+        summary["walk-0.4m"] = wk
+        if res.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+            periodic = res.gait
+        rep.heading("A periodic gait through impact (walk-0.4m)")
+        rep.para(f"{wk['status']}: T = {wk['step_period']:.3f} s, periodicity error "
+                 f"{wk['periodicity_error']:.1e}, knees ≥ {wk['knee_min']:.4f} rad, dynamics "
+                 f"residual between mesh points {wk['dynamics_residual_max']:.2f} N m.")
+        rep.figure("walk-0.4m/stick.png", "Stick figure of the periodic gait")
+        rep.figure("walk-0.4m/torques.png", "Torques of the periodic gait")
+    except (SolverError, SpecError, RuntimeError) as exc:
+        summary["walk-0.4m"] = {"status": "failed", "reason": str(exc)}
+        rep.para(f"periodic gait failed: {exc}")
+
+    # ------------------------------------------------------------- control
+    say("[5/6] controllers x uncertainty cases")
+    from .design import design_gait
+    from .model import BipedModel
+    thesis_ref = design_gait(specs[3], BipedModel(specs[3].params))
+    ctrls = [load_controller(C / f) for f in ("ctc.toml", "smc.toml", "smc-robust.toml")]
+    pinned = SimulationSettings(stance_foot="pinned", steps=steps)
+    rep.heading("Tracking control under parametric uncertainty (§5.3)")
+    rep.para("Mean tracking error (5.1), excluding 0.03 s after each support switch. On the "
+             "thesis-style reference the stance foot is pinned, as the thesis assumes (the least "
+             "normal force shows how hard the controller would pull the foot off the ground).")
+    comp = run_compare(ctrls, thesis_ref, ["none", "40", "200"], out / "control_thesis", steps,
+                       pinned)
+    summary["control_thesis_reference"] = comp
+    table = []
+    for r in comp["rows"]:
+        th = r["thesis_mean_tracking_error"]
+        mte = r["mean_tracking_error"]
+        ok = th is not None and mte is not None and abs(mte - th) <= 0.2 * th
+        if ok:
+            why = ""
+        elif r["kind"] == "ctc":
+            why = (f"{mte / th:.2f}x the thesis: same order and the same growth with "
+                   "uncertainty; the thesis's reference and its exclusion window 'near the "
+                   "switching' are not given exactly, and every step starts far from a "
+                   "reference that restarts from rest")
+        else:
+            why = ("every step starts far from the thesis-style reference (it restarts from "
+                   "rest); with the nominal term (4.17) the error then decays like e^{-λt} with "
+                   "λ = 18 or 15, 4-5x slower than CTC's λ = 80, and η (not given in the "
+                   "thesis) only acts on the sliding variable")
+        table.append([r["controller"], r["uncertainty"], r["steps_completed"], mte, th,
+                      r["stance_normal_force_min"], verdict(ok, why)])
+    rep.table(["controller", "case", "steps", "mean error [rad]", "thesis [rad]",
+               "least normal force [N]", "verdict"], table)
+    rep.figure("control_thesis/tracking_error.png", "Tracking error, thesis-style reference")
+    rep.figure("control_thesis/ctc_none/q3.png", "Swing hip under CTC (Fig. 5.17)")
+    rep.figure("control_thesis/ctc_none/torques.png", "CTC torques (Figs. 5.20-5.24)")
+    if periodic is not None:
+        compp = run_compare(ctrls, periodic, ["none", "40", "200"], out / "control_periodic",
+                            steps, SimulationSettings(steps=steps))
+        summary["control_periodic_reference"] = compp
+        rep.para("On the periodic NLP reference the walker starts every step where the "
+                 "reference does; the stance foot is unilateral (a pull is a fall).")
+        rep.table(["controller", "case", "steps", "mean error [rad]", "fall"],
+                  [[r["controller"], r["uncertainty"], r["steps_completed"],
+                    r["mean_tracking_error"], r["fall_reason"] or "–"] for r in compp["rows"]])
+        rep.figure("control_periodic/tracking_error.png", "Tracking error, periodic reference")
+
+    # ----------------------------------------------------------------- gif
+    say("[6/6] animating the controlled walk")
+    ref = periodic if periodic is not None else thesis_ref
+    sim, ss = run_simulation(ctrls[0], ref, ctrls[0].uncertainty, out / "walk", steps,
+                             SimulationSettings(steps=steps,
+                                                stance_foot="unilateral" if periodic is not None
+                                                else "pinned"), gif=True)
+    rep.figure("walk/walk.gif", f"Controlled walk ({ctrls[0].name}, {ss['steps_completed']} steps)")
+    summary["wall_time_s"] = time.perf_counter() - t_start
+    rep.para(f"Total wall time {summary['wall_time_s']:.1f} s.")
+    io.write_text(out / "REPORT.md", rep.markdown())
+    io.write_text(out / "index.html", rep.html())
+    io.write_json(out / "summary.json", summary)
+    return summary
