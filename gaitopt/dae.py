@@ -307,7 +307,7 @@ class GaitDesigner:
             jump = self._injection(q, dq, policy, kind)
             x = np.r_[q, dq + jump]
             m_after = float(self.gc.swing_monitor(q, x[5:]))
-            injections.append(Injection(t=t, dV=float(model.energy(q, x[5:])) - V_before,
+            injections.append(Injection(t=float(t), dV=float(model.energy(q, x[5:])) - V_before,
                                         dq_jump=tuple(jump), kind=kind,
                                         monitor_before=m_before, monitor_after=m_after))
             ts.append(t)

@@ -211,7 +211,8 @@ class GaitNLP:
         frac = L.point_fractions()
         profile = 4 * spec.clearance * frac * (1 - frac)
         inner = slice(1, M - 1)
-        add("foot_clearance", foot[1, inner] - ca.DM(profile[inner]).T, 0, np.inf)
+        # the clearance profile enters through the bounds: one compiled NLP serves all
+        add("foot_clearance", foot[1, inner], profile[inner], np.inf)
         mu = spec.friction
         if spec.impact_constraints:
             add("impact_impulse_normal", impulse[1], spec.impulse_min, np.inf)

@@ -143,24 +143,30 @@ def run_reproduce(out: Path, quick: bool = False,
         rep.para(f"failed: {exc}")
 
     # ------------------------------------------------------ periodic gait
-    say("[4/6] the benchmark periodic gait (walk-0.4m)")
+    say("[4/6] periodic gaits through impact (walk-0.4m, walk-control)")
     periodic = None
-    try:
-        spec = load_problem(P / "walk-0.4m.toml", nlp_over)
-        nlp, res = solve_problem(spec)
-        wk = write_nlp_results(out / "walk-0.4m", spec, nlp, res)
-        summary["walk-0.4m"] = wk
-        if res.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-            periodic = res.gait
-        rep.heading("A periodic gait through impact (walk-0.4m)")
-        rep.para(f"{wk['status']}: T = {wk['step_period']:.3f} s, periodicity error "
-                 f"{wk['periodicity_error']:.1e}, knees ≥ {wk['knee_min']:.4f} rad, dynamics "
-                 f"residual between mesh points {wk['dynamics_residual_max']:.2f} N m.")
-        rep.figure("walk-0.4m/stick.png", "Stick figure of the periodic gait")
-        rep.figure("walk-0.4m/torques.png", "Torques of the periodic gait")
-    except (SolverError, SpecError, RuntimeError) as exc:
-        summary["walk-0.4m"] = {"status": "failed", "reason": str(exc)}
-        rep.para(f"periodic gait failed: {exc}")
+    rep.heading("Periodic gaits through impact")
+    for name in ("walk-0.4m", "walk-control"):
+        try:
+            spec = load_problem(P / f"{name}.toml", nlp_over)
+            nlp, res = solve_problem(spec)
+            wk = write_nlp_results(out / name, spec, nlp, res)
+            summary[name] = wk
+            if name == "walk-control" and res.ipopt_status in ("Solve_Succeeded",
+                                                                 "Solved_To_Acceptable_Level"):
+                periodic = res.gait
+            rep.para(f"{name}: {wk['status']}, T = {wk['step_period']:.3f} s, periodicity error "
+                     f"{wk['periodicity_error']:.1e}, knees ≥ {wk['knee_min']:.4f} rad, lowest "
+                     f"swing foot between the ends {wk['foot_height_min'] * 1e3:.2f} mm, dynamics "
+                     f"residual between mesh points {wk['dynamics_residual_max']:.2f} N m, "
+                     f"{wk['iterations']} Ipopt iterations in {wk['solve_time_s']:.2f} s.")
+            rep.figure(f"{name}/stick.png", f"Stick figure of {name}")
+        except (SolverError, SpecError, RuntimeError) as exc:
+            summary[name] = {"status": "failed", "reason": str(exc)}
+            rep.para(f"{name} failed: {exc}")
+    rep.para("walk-0.4m, the torque-optimal benchmark, lets the swing foot skim the ground at "
+             "mid-swing; walk-control adds a 4 cm clearance profile and is the reference for the "
+             "controlled walks below.")
 
     # ------------------------------------------------------------- control
     say("[5/6] controllers x uncertainty cases")
