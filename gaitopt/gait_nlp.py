@@ -174,7 +174,7 @@ class GaitNLP:
             self._point_opts)
         self._point = point
         w = ca.MX.sym("w", L.n_w)
-        p = ca.MX.sym("p", 2)               # (step_length, speed) targets
+        p = ca.MX.sym("p", 3)               # (step_length, speed, μ at the mesh points)
         V = L.unpack(w)
         T, Q, DQ, DDQ, TAU = V["T"], V["q"], V["dq"], V["ddq"], V["tau"]
         dyn, foot, grf, power, tau_sq, pos_work, xc3, vc3 = point.map(M, "serial")(Q, DQ, DDQ, TAU)
@@ -213,7 +213,7 @@ class GaitNLP:
         inner = slice(1, M - 1)
         # the clearance profile enters through the bounds: one compiled NLP serves all
         add("foot_clearance", foot[1, inner], profile[inner], np.inf)
-        mu = spec.friction
+        mu = p[2]    # the cone, tightened by friction_margin, is imposed at the mesh points
         if spec.impact_constraints:
             add("impact_impulse_normal", impulse[1], spec.impulse_min, np.inf)
             add("impact_friction", ca.vertcat(impulse[0] - mu * impulse[1],
@@ -285,7 +285,7 @@ class GaitNLP:
                       "print_level": 5 if verbose else 0, "sb": "yes",
                       "mu_strategy": "adaptive"}
         nlp = {"x": w, "p": p, "f": J, "g": ca.vertcat(*g)}
-        self._progress = _IterationProgress(L.n_w, int(nlp["g"].numel()), 2)
+        self._progress = _IterationProgress(L.n_w, int(nlp["g"].numel()), 3)
         opts = {"ipopt": ipopt_opts, "print_time": False,
                 "iteration_callback": self._progress}
         self.compiled = False
@@ -345,7 +345,8 @@ class GaitNLP:
         sp = speed if speed is not None else (
             self.spec.speed if self.spec.speed is not None else
             (self.design.speed if self.design else 0.0))
-        return np.array([sl, sp], float)
+        mu = self.spec.friction * (1.0 - self.spec.friction_margin)
+        return np.array([sl, sp, mu], float)
 
     def solve(self, w0: np.ndarray, step_length: float | None = None,
               speed: float | None = None, lam_g0=None, lam_x0=None,
@@ -420,11 +421,12 @@ class GaitNLP:
                             f"(> {spec.verify_residual:g} x torque_max)")
         if per > 1e-6:
             failures.append(f"periodicity error {per:.3g}")
-        if knee_min < spec.knee_min - 1e-3:
-            failures.append(f"knee angle {knee_min:.4f} rad below {spec.knee_min}")
+        # the physical check: no hyperextension anywhere (knee_min itself is a design margin)
+        if knee_min < min(spec.knee_min, 0.0) - 1e-3:
+            failures.append(f"knee hyperextended: {knee_min:.4f} rad between mesh points")
         if foot_min < -1e-3:
             failures.append(f"swing foot {foot_min * 1e3:.2f} mm below ground between points")
-        if fr_max > spec.friction * 1.05 or grff[1].min() < -1e-6:
+        if fr_max > spec.friction + 1e-6 or grff[1].min() < -1e-6:
             failures.append(f"stance-foot friction ratio {fr_max:.3g} (μ = {spec.friction})")
         phys, why = impact_is_physical(float(F[1]), float(v_old[1]),
                                        abs(float(F[0])) / max(float(F[1]), 1e-12),

@@ -59,6 +59,8 @@ class NLPSpec:
         knee_min: lower bound of both knee angles q1, q4 [rad] (0: no hyperextension).
         ankle_torque: false removes the ankle torque (an underactuated walker).
         friction: friction coefficient μ for the stance foot and the impact impulse.
+        friction_margin: the cone is imposed at the mesh points as |F_x| <= (1 - margin) μ F_y,
+            so that it also holds between them (verified against μ on the fine grid).
         impulse_min: least normal impulse at heel strike [N s].
         clearance: swing-foot height at mid-step of the minimum clearance profile
             4 c s (1 - s), s = t / T [m].
@@ -91,6 +93,7 @@ class NLPSpec:
     knee_min: float = 0.0
     ankle_torque: bool = True
     friction: float = 0.8
+    friction_margin: float = 0.2
     impulse_min: float = 1e-3
     clearance: float = 0.0
     erect_torso: bool = False
@@ -117,7 +120,8 @@ def parse_nlp_section(data, kind: str) -> NLPSpec:
     from .spec import Table
     t = Table(data, "nlp", ("intervals", "scheme", "degree", "step_length", "speed",
                             "period_min", "period_max", "torque_max", "joint_speed_max",
-                            "knee_min", "ankle_torque", "friction", "impulse_min", "clearance",
+                            "knee_min", "ankle_torque", "friction", "friction_margin",
+                            "impulse_min", "clearance",
                             "erect_torso", "knee_bias", "periodic_velocity", "verify_residual",
                             "impact_constraints", "ground_constraints", "start_from_rest",
                             "objective",
@@ -159,6 +163,7 @@ def parse_nlp_section(data, kind: str) -> NLPSpec:
         knee_min=t.number("knee_min", 0.0),
         ankle_torque=t.boolean("ankle_torque", True),
         friction=t.number("friction", 0.8, positive=True),
+        friction_margin=t.number("friction_margin", 0.2, minimum=0.0, maximum=0.9),
         impulse_min=t.number("impulse_min", 1e-3, minimum=0.0),
         clearance=t.number("clearance", 0.0, minimum=0.0),
         erect_torso=t.boolean("erect_torso", False),
