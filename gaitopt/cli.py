@@ -177,6 +177,8 @@ def _sim_settings(args):
     kw = {}
     if getattr(args, "pinned_stance", False):
         kw["stance_foot"] = "pinned"
+    if getattr(args, "continuous", False):
+        kw["hold"] = False
     if getattr(args, "exclude", None) is not None:
         if args.exclude < 0:
             raise SpecError("--exclude must be >= 0 s", key="--exclude")
@@ -319,6 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--out", required=True, metavar="DIR")
         p.add_argument("--pinned-stance", action="store_true",
                        help="the thesis's assumption: the stance foot never leaves the ground")
+        p.add_argument("--continuous", action="store_true",
+                       help="recompute the torque at every integrator stage (no hold over T_f)")
         p.add_argument("--exclude", type=float, default=None, metavar="S",
                        help="seconds after each heel strike left out of the mean error")
         p.add_argument("--quiet", "-q", action="store_true")

@@ -220,7 +220,8 @@ class GaitNLP:
                                               -impulse[0] - mu * impulse[1]), -np.inf, 0)
             add("impact_old_foot_lifts", v_old[1], 0, np.inf)
         if spec.ground_constraints:
-            add("ground_reaction_normal", grf[1, :], 0, np.inf)
+            add("ground_reaction_normal", grf[1, :],
+                spec.normal_force_min * m.params.total_mass * m.params.g, np.inf)
             add("ground_reaction_friction", ca.vertcat(grf[0, :] - mu * grf[1, :],
                                                        -grf[0, :] - mu * grf[1, :]), -np.inf, 0)
         # knees on the scheme's interpolant between the points (linear in w)
@@ -230,6 +231,8 @@ class GaitNLP:
         theta3 = Q[0, :] - Q[1, :] - Q[2, :]
         if spec.erect_torso or kind == "constraint_functions":
             add("erect_torso_S1", theta3, 0, 0)
+        elif spec.torso_tilt_max is not None:
+            add("torso_tilt", theta3, -spec.torso_tilt_max, spec.torso_tilt_max)
         sigma = spec.knee_bias if spec.knee_bias is not None else (
             design.knee_bias if kind == "constraint_functions" and design else None)
         if sigma is not None:

@@ -61,10 +61,13 @@ class NLPSpec:
         friction: friction coefficient μ for the stance foot and the impact impulse.
         friction_margin: the cone is imposed at the mesh points as |F_x| <= (1 - margin) μ F_y,
             so that it also holds between them (verified against μ on the fine grid).
+        normal_force_min: least stance-foot normal force at the mesh points, as a fraction of
+            the body weight (a margin against lifting off between them).
         impulse_min: least normal impulse at heel strike [N s].
         clearance: swing-foot height at mid-step of the minimum clearance profile
             4 c s (1 - s), s = t / T [m].
         erect_torso: impose θ3 = 0 (S1) along the step.
+        torso_tilt_max: impose |θ3| <= this along the step [rad] (an erect torso within a band).
         knee_bias: impose q1 = σ (S3) along the step [rad], or None.
         periodic_velocity: impose dq(0) = relabel(impact(q(T), dq(T))) (else positions only).
         impact_constraints: impose a physical heel strike (normal impulse, friction cone,
@@ -94,9 +97,11 @@ class NLPSpec:
     ankle_torque: bool = True
     friction: float = 0.8
     friction_margin: float = 0.2
+    normal_force_min: float = 0.0
     impulse_min: float = 1e-3
     clearance: float = 0.0
     erect_torso: bool = False
+    torso_tilt_max: float | None = None
     knee_bias: float | None = None
     periodic_velocity: bool = True
     verify_residual: float = 0.05
@@ -121,8 +126,10 @@ def parse_nlp_section(data, kind: str) -> NLPSpec:
     t = Table(data, "nlp", ("intervals", "scheme", "degree", "step_length", "speed",
                             "period_min", "period_max", "torque_max", "joint_speed_max",
                             "knee_min", "ankle_torque", "friction", "friction_margin",
+                            "normal_force_min",
                             "impulse_min", "clearance",
-                            "erect_torso", "knee_bias", "periodic_velocity", "verify_residual",
+                            "erect_torso", "torso_tilt_max", "knee_bias", "periodic_velocity",
+                            "verify_residual",
                             "impact_constraints", "ground_constraints", "start_from_rest",
                             "objective",
                             "initial_guess", "ipopt"))
@@ -164,9 +171,11 @@ def parse_nlp_section(data, kind: str) -> NLPSpec:
         ankle_torque=t.boolean("ankle_torque", True),
         friction=t.number("friction", 0.8, positive=True),
         friction_margin=t.number("friction_margin", 0.2, minimum=0.0, maximum=0.9),
+        normal_force_min=t.number("normal_force_min", 0.0, minimum=0.0, maximum=1.0),
         impulse_min=t.number("impulse_min", 1e-3, minimum=0.0),
         clearance=t.number("clearance", 0.0, minimum=0.0),
         erect_torso=t.boolean("erect_torso", False),
+        torso_tilt_max=t.number("torso_tilt_max", positive=True),
         knee_bias=t.number("knee_bias"),
         periodic_velocity=t.boolean("periodic_velocity", True),
         verify_residual=t.number("verify_residual", 0.05, positive=True),

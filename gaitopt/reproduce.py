@@ -212,9 +212,15 @@ def run_reproduce(out: Path, quick: bool = False,
         summary["control_periodic_reference"] = compp
         rep.para("On the periodic NLP reference the walker starts every step where the "
                  "reference does; the stance foot is unilateral (a pull is a fall).")
-        rep.table(["controller", "case", "steps", "mean error [rad]", "fall"],
+        rep.table(["controller", "case", "steps", "mean error [rad]",
+                   "thesis (its own reference) [rad]", "fall"],
                   [[r["controller"], r["uncertainty"], r["steps_completed"],
-                    r["mean_tracking_error"], r["fall_reason"] or "–"] for r in compp["rows"]])
+                    r["mean_tracking_error"], r["thesis_mean_tracking_error"],
+                    r["fall_reason"] or "–"] for r in compp["rows"]])
+        rep.para("With a truly periodic reference and the exact model, computed torque's error "
+                 "is near zero (the thesis's 0.0331 rad came from a reference that is not "
+                 "repeatable); it grows with the model error, as the thesis expects, and sliding "
+                 "mode then stays within the same range as the thesis's figures.")
         rep.figure("control_periodic/tracking_error.png", "Tracking error, periodic reference")
 
     # ----------------------------------------------------------------- gif

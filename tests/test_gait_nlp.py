@@ -112,8 +112,9 @@ def test_infeasible_step_length_fails_with_status_and_constraint(tmp_path, capsy
     out = tmp_path / "out"
     rc = main(["optimize", str(prob), "--out", str(out), "-q"])
     err = capsys.readouterr().err
-    assert rc in (1, 2)
+    assert rc == 1
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "Ipopt" in err and "worst-violated constraint" in err
     assert not (out / "summary.json").exists()
 
 
