@@ -63,19 +63,28 @@ def energy_profile(gait: Gait, title: str = "") -> Figure:
     return fig
 
 
-def energy_comparison(gaits: Sequence[Gait], labels: Sequence[str], title: str = "") -> Figure:
-    """Energy profiles of several gaits overlaid, relative to their start (speeds compared)."""
-    fig = Figure(figsize=(7.5, 4.2))
+def line_figure(series, xlabel: str, ylabel: str, title: str,
+                size=(7.5, 4.2)) -> Figure:
+    """One axes of labelled lines: ``series`` is a list of (x, y, label)."""
+    fig = Figure(figsize=size)
     ax = fig.add_subplot()
-    for k, (g, lab) in enumerate(zip(gaits, labels)):
-        ax.plot(g.t, g.V - g.V[0], color=f"C{k}", label=f"{lab} ({g.energy_input:.1f} J in)")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("V(t) - V(0) [J]")
+    for k, (x, y, lab) in enumerate(series):
+        ax.plot(x, y, color=f"C{k}", lw=0.9, label=lab)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title or "Energy profiles")
+    if series:
+        ax.legend(fontsize=8)
+    ax.set_title(title)
     fig.tight_layout()
     return fig
+
+
+def energy_comparison(gaits: Sequence[Gait], labels: Sequence[str], title: str = "") -> Figure:
+    """Energy profiles of several gaits overlaid, relative to their start (speeds compared)."""
+    return line_figure([(g.t, g.V - g.V[0], f"{lab} ({g.energy_input:.1f} J in)")
+                        for g, lab in zip(gaits, labels)], "time [s]", "V(t) - V(0) [J]",
+                       title or "Energy profiles")
 
 
 def stick_figure(gait: Gait, joint_positions, frames: int = 12, title: str = "") -> Figure:
@@ -120,18 +129,9 @@ def foot_path(gait: Gait, title: str = "") -> Figure:
 def ground_reaction(gait: Gait, title: str = "") -> Figure:
     """Stance-foot ground reaction (F_x, F_y) over the step."""
     grf = gait.info.get("grf")
-    fig = Figure(figsize=(7.5, 3.6))
-    ax = fig.add_subplot()
-    if grf is not None:
-        ax.plot(gait.t, grf[:, 0], label="F_x")
-        ax.plot(gait.t, grf[:, 1], label="F_y")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("force [N]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title or "Stance-foot ground reaction")
-    fig.tight_layout()
-    return fig
+    series = [] if grf is None else [(gait.t, grf[:, 0], "F_x"), (gait.t, grf[:, 1], "F_y")]
+    return line_figure(series, "time [s]", "force [N]", title or "Stance-foot ground reaction",
+                       size=(7.5, 3.6))
 
 
 def sweep_figure(rows: list[dict], xkey: str, xlabel: str) -> Figure:
@@ -187,17 +187,9 @@ def tracking_joint(sim, j: int, title: str = "") -> Figure:
 
 def tracking_error(sims: Sequence, labels: Sequence[str], title: str = "") -> Figure:
     """|e_0| + ... + |e_4| over time (eq. 5.1, Fig. 5.19), several runs overlaid."""
-    fig = Figure(figsize=(10, 3.6))
-    ax = fig.add_subplot()
-    for k, (sim, lab) in enumerate(zip(sims, labels)):
-        ax.plot(sim.t, sim.error, color=f"C{k}", lw=0.9, label=lab)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("tracking error Σ|e_j| [rad]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title or "Tracking error (eq. 5.1)")
-    fig.tight_layout()
-    return fig
+    return line_figure([(s.t, s.error, lab) for s, lab in zip(sims, labels)], "time [s]",
+                       "tracking error Σ|e_j| [rad]", title or "Tracking error (eq. 5.1)",
+                       size=(10, 3.6))
 
 
 def torques(sim, title: str = "") -> Figure:

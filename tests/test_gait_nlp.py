@@ -105,28 +105,20 @@ def test_toy_minimum_energy_double_integrator():
     np.testing.assert_allclose(vals["ddq"][:, 0], 6 - 12 * t, atol=1e-7)
 
 
-def test_infeasible_step_length_fails_with_status_and_constraint(tmp_path, capsys):
-    prob = tmp_path / "far.toml"
-    prob.write_text('[problem]\nkind = "dynamic"\n[nlp]\nintervals = 8\nstep_length = 2.0\n'
+@pytest.mark.parametrize("extra", [
+    "step_length = 2.0\n",                      # longer than the legs reach
+    "step_length = 0.5\ntorque_max = 0.5\n",    # reachable, but not with 0.5 N m
+], ids=["step_2m", "weak_torques"])
+def test_infeasible_problem_reports_ipopt_status_and_worst_constraint(extra, tmp_path, capsys):
+    """Ipopt's status and the worst-violated constraint are reported in one line, exit code
+    1, no traceback, nothing written as if it were a solution."""
+    prob = tmp_path / "bad.toml"
+    prob.write_text('[problem]\nkind = "dynamic"\n[nlp]\nintervals = 8\n' + extra +
                     '[nlp.ipopt]\ncompile = "off"\nmax_iter = 200\n')
     out = tmp_path / "out"
     rc = main(["optimize", str(prob), "--out", str(out), "-q"])
     err = capsys.readouterr().err
     assert rc == 1
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
-    assert "Ipopt" in err and "worst-violated constraint" in err
-    assert not (out / "summary.json").exists()
-
-
-def test_unreachable_target_is_an_ipopt_failure(tmp_path, capsys):
-    """A step length the legs can reach but not with these torques: Ipopt's status and the
-    worst-violated constraint are reported, exit code 1, nothing written."""
-    prob = tmp_path / "weak.toml"
-    prob.write_text('[problem]\nkind = "dynamic"\n[nlp]\nintervals = 8\nstep_length = 0.5\n'
-                    'torque_max = 0.5\n[nlp.ipopt]\ncompile = "off"\nmax_iter = 150\n')
-    out = tmp_path / "out"
-    rc = main(["optimize", str(prob), "--out", str(out), "-q"])
-    err = capsys.readouterr().err
-    assert rc == 1
     assert "Ipopt" in err and "worst-violated constraint" in err
     assert not (out / "summary.json").exists()
