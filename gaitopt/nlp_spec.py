@@ -208,5 +208,5 @@ def parse_sweep_section(data) -> SweepSpec:
         start = t.number("start", required=True, positive=True)
         stop = t.number("stop", required=True, positive=True)
         count = t.integer("count", 13, minimum=2)
-        values = tuple(float(v) for v in np.linspace(start, stop, count))
+        values = tuple(round(float(v), 10) for v in np.linspace(start, stop, count))
     return SweepSpec(parameter=parameter, values=values)
