@@ -113,13 +113,15 @@ def run_bench(progress: Callable[[str], None] | None = None) -> dict:
     spec = load_problem(P / "walk-0.4m.toml")
     t0 = time.perf_counter()
     nlp = build_nlp(spec, model)
-    build = time.perf_counter() - t0
+    first_build = time.perf_counter() - t0
+    build = _median_time(lambda: build_nlp(spec, model), 3)
     w0 = initial_guess(nlp, spec)
     res = nlp.solve(w0)
     solve = _median_time(lambda: nlp.solve(w0), 3)
     spec_ip = load_problem(P / "walk-0.4m.toml", ['nlp.ipopt.compile="off"'])
     nlp_ip = build_nlp(spec_ip, model)
     solve_ip = _median_time(lambda: nlp_ip.solve(w0), 1)
+    row("walk-0.4m build, first in this run (compiles C unless cached)", first_build, "s")
     row("walk-0.4m build (compiled NLP, cache warm)" if nlp.compiled else "walk-0.4m build",
         build, "s")
     row(f"walk-0.4m solve ({res.iterations} Ipopt iterations, compiled: {nlp.compiled})",
