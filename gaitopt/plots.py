@@ -172,14 +172,16 @@ def tracking_joint(sim, j: int, title: str = "") -> Figure:
     for k, (a, b) in enumerate(((1, 3), (7, 10))):
         ax = fig.add_subplot(1, 2, k + 1)
         mask = _step_window(sim, a, b)
-        if mask.any():
-            ax.plot(sim.t[mask], sim.q[mask, j], "-", color="C0", label="actual")
-            ax.plot(sim.t[mask], sim.q_d[mask, j], ":", color="k", label="desired")
         ax.set_xlabel("time [s]")
         ax.set_ylabel(f"q{j} [rad]")
         ax.set_title(f"{JOINT_LABELS[j]}, steps {a}-{b}", fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        if mask.any():
+            ax.plot(sim.t[mask], sim.q[mask, j], "-", color="C0", label="actual")
+            ax.plot(sim.t[mask], sim.q_d[mask, j], ":", color="k", label="desired")
+            ax.legend(fontsize=7)
+        else:
+            ax.text(0.5, 0.5, "not walked", ha="center", va="center", transform=ax.transAxes)
     fig.suptitle(title or f"Tracking of {JOINT_LABELS[j]}", fontsize=10)
     fig.tight_layout()
     return fig
