@@ -39,7 +39,7 @@ from .gait import Gait, HeelStrike
 from .gaitfuncs import GaitDesign
 from .impact import impact_is_physical
 from .model import BipedModel
-from .nlp_spec import NLPSpec
+from .nlp_spec import NLPSpec, OBJECTIVES
 
 log = logging.getLogger(__name__)
 
@@ -85,8 +85,9 @@ class _IterationProgress(ca.Callback):
         return [0]
 
 
-def _smax(x, eps=1e-2):
-    """Smooth max(x, 0)."""
+def _smax(x, eps=1.0):
+    """Smooth max(x, 0) for powers in W: (x + sqrt(x² + ε²)) / 2 exceeds max(x, 0) by at most
+    ε/2 = 0.5 W (0.15 J over a 0.3 s step) and is not too sharp for Ipopt."""
     return 0.5 * (x + ca.sqrt(x * x + eps * eps))
 
 
@@ -174,7 +175,8 @@ class GaitNLP:
             self._point_opts)
         self._point = point
         w = ca.MX.sym("w", L.n_w)
-        p = ca.MX.sym("p", 3)               # (step_length, speed, μ at the mesh points)
+        # parameters: step_length, speed, μ at the mesh points, then the objective weights
+        p = ca.MX.sym("p", 3 + len(OBJECTIVES))
         V = L.unpack(w)
         T, Q, DQ, DDQ, TAU = V["T"], V["q"], V["dq"], V["ddq"], V["tau"]
         dyn, foot, grf, power, tau_sq, pos_work, xc3, vc3 = point.map(M, "serial")(Q, DQ, DDQ, TAU)
@@ -255,7 +257,7 @@ class GaitNLP:
             "energy_rate_squared": T * ca.mtimes(power ** 2, c),
             "positive_energy": T * ca.mtimes(_smax(power), c),
         }
-        J = sum(wt * terms[name] for name, wt in spec.objective.items() if wt > 0)
+        J = sum(p[3 + k] * terms[name] for k, name in enumerate(OBJECTIVES))
         self._terms = ca.Function("objective_terms", [w, p], [ca.vertcat(*terms.values())],
                                   ["w", "p"], ["terms"])
         self.term_names = tuple(terms)
@@ -288,7 +290,7 @@ class GaitNLP:
                       "print_level": 5 if verbose else 0, "sb": "yes",
                       "mu_strategy": "adaptive"}
         nlp = {"x": w, "p": p, "f": J, "g": ca.vertcat(*g)}
-        self._progress = _IterationProgress(L.n_w, int(nlp["g"].numel()), 3)
+        self._progress = _IterationProgress(L.n_w, int(nlp["g"].numel()), 3 + len(OBJECTIVES))
         opts = {"ipopt": ipopt_opts, "print_time": False,
                 "iteration_callback": self._progress}
         self.compiled = False
@@ -343,20 +345,23 @@ class GaitNLP:
         return self.layout.pack(T, q, dq, ddq, tau, *self._impact_guess(q[-1], dq[-1]))
 
     # --------------------------------------------------------------- solve
-    def targets(self, step_length: float | None = None, speed: float | None = None) -> np.ndarray:
+    def targets(self, step_length: float | None = None, speed: float | None = None,
+                weights: dict | None = None) -> np.ndarray:
         sl = step_length if step_length is not None else (self.spec.step_length or 0.0)
         sp = speed if speed is not None else (
             self.spec.speed if self.spec.speed is not None else
             (self.design.speed if self.design else 0.0))
         mu = self.spec.friction * (1.0 - self.spec.friction_margin)
-        return np.array([sl, sp, mu], float)
+        weights = weights if weights is not None else self.spec.objective
+        return np.r_[sl, sp, mu, [float(weights.get(k, 0.0)) for k in OBJECTIVES]]
 
     def solve(self, w0: np.ndarray, step_length: float | None = None,
               speed: float | None = None, lam_g0=None, lam_x0=None,
-              progress: Callable[[int, float], None] | None = None) -> NLPResult:
-        """Solve from ``w0`` for the given targets; ``progress(iteration, objective)`` is
-        called at every Ipopt iteration."""
-        p = self.targets(step_length, speed)
+              progress: Callable[[int, float], None] | None = None,
+              weights: dict | None = None) -> NLPResult:
+        """Solve from ``w0`` for the given targets (and objective weights, default the
+        problem's); ``progress(iteration, objective)`` is called at every Ipopt iteration."""
+        p = self.targets(step_length, speed, weights)
         self._progress.report, self._progress.k = progress, 0
         args = dict(x0=w0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         if lam_g0 is not None:

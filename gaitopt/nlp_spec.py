@@ -77,6 +77,9 @@ class NLPSpec:
         start_from_rest: (constraint_functions) start at dq = 0 as the thesis does, with S2
             following its stabilised form S2(t) = -Vp e^{λt}; the energy input then counts
             everything put in during the step.
+        regularize_first: for objectives other than torque_squared alone, first solve the
+            well-posed torque-squared problem and continue from its solution (primal and
+            dual) to the requested weights (the same compiled NLP: weights are parameters).
         verify_residual: the verification accepts a dynamics residual between mesh points
             up to this fraction of ``torque_max``.
         objective: weights of the named objective terms.
@@ -108,6 +111,7 @@ class NLPSpec:
     impact_constraints: bool = True
     ground_constraints: bool = True
     start_from_rest: bool = False
+    regularize_first: bool = True
     objective: dict = field(default_factory=lambda: {"torque_squared": 1.0})
     guess: InitialGuessSpec = field(default_factory=InitialGuessSpec)
     ipopt: IpoptSpec = field(default_factory=IpoptSpec)
@@ -131,6 +135,7 @@ def parse_nlp_section(data, kind: str) -> NLPSpec:
                             "erect_torso", "torso_tilt_max", "knee_bias", "periodic_velocity",
                             "verify_residual",
                             "impact_constraints", "ground_constraints", "start_from_rest",
+                            "regularize_first",
                             "objective",
                             "initial_guess", "ipopt"))
     obj_t = t.sub("objective", OBJECTIVES)
@@ -182,6 +187,7 @@ def parse_nlp_section(data, kind: str) -> NLPSpec:
         impact_constraints=t.boolean("impact_constraints", True),
         ground_constraints=t.boolean("ground_constraints", True),
         start_from_rest=t.boolean("start_from_rest", False),
+        regularize_first=t.boolean("regularize_first", True),
         objective=objective, guess=guess, ipopt=ipopt)
     if not spec.period_max > spec.period_min:
         raise SpecError("must be > nlp.period_min", key="nlp.period_max")

@@ -68,6 +68,16 @@ def solve_problem(spec: ProblemSpec, model: BipedModel | None = None,
                   verbose: bool = False) -> tuple[GaitNLP, NLPResult]:
     nlp = build_nlp(spec, model, verbose)
     w0 = initial_guess(nlp, spec)
+    weights = spec.nlp.objective
+    if spec.nlp.regularize_first and set(k for k, v in weights.items() if v > 0) != {
+            "torque_squared"}:
+        first = nlp.solve(w0, progress=progress, weights={"torque_squared": 1.0})
+        if first.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+            lam_g, lam_x = first._lam
+            res = nlp.solve(first.w, lam_g0=lam_g, lam_x0=lam_x, progress=progress)
+            object.__setattr__(res, "iterations", res.iterations + first.iterations)
+            object.__setattr__(res, "solve_time_s", res.solve_time_s + first.solve_time_s)
+            return nlp, res
     return nlp, nlp.solve(w0, progress=progress)
 
 

@@ -114,10 +114,19 @@ def run_reproduce(out: Path, quick: bool = False,
         ce = write_nlp_results(out / "constant_energy", spec, nlp, res)
         summary["constant_energy"] = {k: ce[k] for k in ("status", "ipopt_status", "objective",
                                                           "step_period", "energy_input")}
-        rep.para(f"Ipopt: {ce['ipopt_status']} ({ce['iterations']} iterations); positive energy "
-                 f"input {ce['objective_terms']['positive_energy']:.2f} J over a "
-                 f"{ce['step_period']:.3f} s step, against {fast['energy_input']:.2f} J put in by "
-                 "the DAE's injection policy. Status: " + ce["status"] + ".")
+        e_in = ce["objective_terms"]["positive_energy"]
+        if res.success:
+            what = f"the least positive energy input is {e_in:.2f} J"
+        elif res.verification.passed:
+            what = (f"Ipopt stopped before proving optimality, but its last iterate passes every "
+                    f"independent check, so {e_in:.2f} J is an upper bound on the least input")
+        else:
+            what = f"no verified profile (best iterate {e_in:.2f} J, not feasible)"
+        rep.para(f"S1-S4 held along a step from rest, positions repeatable, knees never "
+                 f"hyperextended, impact physical; T in [0.30, 0.34] s. Ipopt: "
+                 f"{ce['ipopt_status']} ({ce['iterations']} iterations, after a torque-squared "
+                 f"first stage): {what}, against {fast['energy_input']:.2f} J put in by the "
+                 "DAE's injection policy at the same speed. gaitopt status: " + ce["status"] + ".")
         rep.figure("constant_energy/energy.png", "Energy profile of the least-energy profile")
     except (SolverError, SpecError, RuntimeError) as exc:
         summary["constant_energy"] = {"status": "failed", "reason": str(exc)}

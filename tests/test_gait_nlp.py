@@ -122,3 +122,20 @@ def test_infeasible_problem_reports_ipopt_status_and_worst_constraint(extra, tmp
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert "Ipopt" in err and "worst-violated constraint" in err
     assert not (out / "summary.json").exists()
+
+
+def test_objective_weights_are_parameters_and_continuation_lowers_the_work(model):
+    """One built NLP serves other objective weights: solve_problem's torque-squared first
+    stage, continued to positive work, ends with no more positive work than that first
+    stage (same NLP, same constraints), and still passes the independent checks."""
+    from gaitopt.optimize import initial_guess
+    spec = parse_problem({**SMALL, "nlp": {**SMALL["nlp"], "friction_margin": 0.4,
+                                           "objective": {"positive_work": 1.0,
+                                                         "torque_squared": 0.05}}}, "work.toml")
+    nlp, res = solve_problem(spec, model)
+    assert res.verification.passed, res.verification.failures
+    assert res.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    first = nlp.solve(initial_guess(nlp, spec), weights={"torque_squared": 1.0})
+    work_first = nlp.objective_terms(first.w)["positive_work"]
+    assert nlp.objective_terms(res.w)["positive_work"] <= work_first + 1e-6
+    assert nlp.targets()[3:].tolist() == [0.05, 1.0, 0.0, 0.0, 0.0]
