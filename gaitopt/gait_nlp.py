@@ -286,6 +286,7 @@ class GaitNLP:
         ipopt_opts = {"max_iter": spec.ipopt.max_iter, "tol": spec.ipopt.tol,
                       "constr_viol_tol": spec.ipopt.constr_viol_tol,
                       "acceptable_tol": spec.ipopt.acceptable_tol,
+                      "acceptable_constr_viol_tol": spec.ipopt.acceptable_constr_viol_tol,
                       "linear_solver": spec.ipopt.linear_solver,
                       "print_level": 5 if verbose else 0, "sb": "yes",
                       "mu_strategy": "adaptive"}

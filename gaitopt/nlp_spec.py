@@ -38,6 +38,7 @@ class IpoptSpec:
     tol: float = 1e-8
     constr_viol_tol: float = 1e-9
     acceptable_tol: float = 1e-6
+    acceptable_constr_viol_tol: float = 1e-2
     linear_solver: str = "mumps"
     compile: str = "fast"       # "off" | "fast" (C at -O0) | "optimized" (C at -O1)
 
@@ -155,11 +156,13 @@ def parse_nlp_section(data, kind: str) -> NLPSpec:
     if guess.source == "file" and not guess.file:
         raise SpecError("source \"file\" needs file = \"gait.npz\"", key="nlp.initial_guess.file")
     ip = t.sub("ipopt", ("max_iter", "tol", "constr_viol_tol", "acceptable_tol",
-                         "linear_solver", "compile"))
+                         "acceptable_constr_viol_tol", "linear_solver", "compile"))
     ipopt = IpoptSpec(max_iter=ip.integer("max_iter", 1000, minimum=1),
                       tol=ip.number("tol", 1e-8, positive=True),
                       constr_viol_tol=ip.number("constr_viol_tol", 1e-9, positive=True),
                       acceptable_tol=ip.number("acceptable_tol", 1e-6, positive=True),
+                      acceptable_constr_viol_tol=ip.number("acceptable_constr_viol_tol", 1e-2,
+                                                           positive=True),
                       linear_solver=ip.string("linear_solver", "mumps"),
                       compile=ip.string("compile", "fast", choices=("off", "fast", "optimized")))
     spec = NLPSpec(

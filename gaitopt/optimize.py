@@ -77,6 +77,7 @@ def solve_problem(spec: ProblemSpec, model: BipedModel | None = None,
             res = nlp.solve(first.w, lam_g0=lam_g, lam_x0=lam_x, progress=progress)
             object.__setattr__(res, "iterations", res.iterations + first.iterations)
             object.__setattr__(res, "solve_time_s", res.solve_time_s + first.solve_time_s)
+            object.__setattr__(res, "first_stage", first)      # a feasible profile to report
             return nlp, res
     return nlp, nlp.solve(w0, progress=progress)
 

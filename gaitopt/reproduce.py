@@ -111,23 +111,26 @@ def run_reproduce(out: Path, quick: bool = False,
     try:
         spec = load_problem(P / "constant-energy-case4.toml", nlp_over)
         nlp, res = solve_problem(spec)
-        ce = write_nlp_results(out / "constant_energy", spec, nlp, res)
+        first = getattr(res, "first_stage", None)
+        use_first = not res.success and first is not None and first.success
+        ce = write_nlp_results(out / "constant_energy", spec, nlp, first if use_first else res)
         summary["constant_energy"] = {k: ce[k] for k in ("status", "ipopt_status", "objective",
                                                           "step_period", "energy_input")}
+        summary["constant_energy"]["continuation_ipopt_status"] = res.ipopt_status
         e_in = ce["objective_terms"]["positive_energy"]
         if res.success:
             what = f"the least positive energy input is {e_in:.2f} J"
-        elif res.verification.passed:
-            what = (f"Ipopt stopped before proving optimality, but its last iterate passes every "
-                    f"independent check, so {e_in:.2f} J is an upper bound on the least input")
+        elif use_first:
+            what = (f"the torque-squared stage gives a verified profile with {e_in:.2f} J of "
+                    f"positive energy input, an upper bound on the least input; the "
+                    f"continuation to the energy objective did not converge "
+                    f"(Ipopt {res.ipopt_status}), so the least input itself is not established")
         else:
-            what = f"no verified profile (best iterate {e_in:.2f} J, not feasible)"
+            what = f"no verified profile (Ipopt {res.ipopt_status})"
         rep.para(f"S1-S4 held along a step from rest, positions repeatable, knees never "
-                 f"hyperextended, impact physical; T in [0.30, 0.34] s. Ipopt: "
-                 f"{ce['ipopt_status']} ({ce['iterations']} iterations, after a torque-squared "
-                 f"first stage): {what}, against {fast['energy_input']:.2f} J put in by the "
-                 "DAE's injection policy at the same speed. gaitopt status: " + ce["status"] + ".")
-        rep.figure("constant_energy/energy.png", "Energy profile of the least-energy profile")
+                 f"hyperextended, impact physical; T in [0.30, 0.34] s: {what}. The DAE's "
+                 f"injection policy puts in {fast['energy_input']:.2f} J at the same speed.")
+        rep.figure("constant_energy/energy.png", "Energy profile of the reported S1-S4 profile")
     except (SolverError, SpecError, RuntimeError) as exc:
         summary["constant_energy"] = {"status": "failed", "reason": str(exc)}
         rep.para(f"failed: {exc}")
