@@ -257,7 +257,10 @@ class GaitNLP:
             "energy_rate_squared": T * ca.mtimes(power ** 2, c),
             "positive_energy": T * ca.mtimes(_smax(power), c),
         }
-        J = sum(p[3 + k] * terms[name] for k, name in enumerate(OBJECTIVES))
+        # only the problem's own terms (and torque_squared, the first stage of a
+        # continuation) enter the graph; their weights are parameters
+        active = {k for k, v in spec.objective.items() if v > 0} | {"torque_squared"}
+        J = sum(p[3 + k] * terms[name] for k, name in enumerate(OBJECTIVES) if name in active)
         self._terms = ca.Function("objective_terms", [w, p], [ca.vertcat(*terms.values())],
                                   ["w", "p"], ["terms"])
         self.term_names = tuple(terms)
