@@ -173,7 +173,6 @@ class GaitNLP:
             ["q", "dq", "ddq", "tau"],
             ["dyn", "foot", "grf", "power", "tau_sq", "pos_work", "xc3", "vc3"],
             self._point_opts)
-        self._point = point
         w = ca.MX.sym("w", L.n_w)
         # parameters: step_length, speed, μ at the mesh points, then the objective weights
         p = ca.MX.sym("p", 3 + len(OBJECTIVES))

@@ -122,7 +122,7 @@ def test_heel_strike_where_foot_height_crosses_zero(fast_gait, model):
     assert abs(foot[1]) < 1e-9
     assert foot[0] > 0
     assert float(model.swing_foot_velocity(hs.q, hs.dq_minus)[1]) < 0
-    assert fast_gait.foot[:-1, 1].min() > -1e-12 or fast_gait.foot[1:-1, 1].min() > -1e-12
+    assert fast_gait.foot[1:-1, 1].min() > 0      # above the ground until the strike
     assert hs.physical
 
 
