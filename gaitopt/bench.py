@@ -48,7 +48,7 @@ def _solve_ivp_loop(model, law, reference_gait, spec, steps: int) -> tuple[float
     t, t0, done = 0.0, 0.0, 0
     wall0 = time.perf_counter()
     while done < steps and t - t0 < 2 * T_ref:
-        qd, dqd, ddqd = (v for v in reference_gait.sample(t - t0))
+        qd, dqd, ddqd = reference_gait.sample(t - t0)
         if spec.kind == "smc":
             tau, e, _ = law(x[:5], x[5:], z, qd, dqd, ddqd)
             e = np.array(e).ravel()

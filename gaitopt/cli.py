@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -22,15 +21,8 @@ def load_params(arg: str) -> BipedParams:
     """Parameters from a preset name or a TOML file with a ``[params]`` table (or bare keys)."""
     if arg in ("thesis", "thesis-table-literal"):
         return BipedParams.preset(arg)
-    path = Path(arg)
-    if not path.is_file():
-        raise SpecError(f"not a preset (thesis, thesis-table-literal) and no such file",
-                        source=arg)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"not valid TOML: {exc}", source=arg) from None
+    from .spec import read_toml
+    data = read_toml(arg, "parameter preset (thesis, thesis-table-literal) or file")
     table = data.get("params", data)
     return BipedParams.from_mapping(table, source=arg)
 
@@ -112,7 +104,7 @@ def cmd_energy(args: argparse.Namespace) -> int:
     specs = [load_problem(f, args.set) for f in args.files]
     out = _check_out_dir(args.out)
     progress = Progress(args.quiet)
-    summary = run_energy_comparison(specs, out, progress)
+    summary, _ = run_energy_comparison(specs, out, progress)
     progress.done()
     print(f"{'problem':<16} {'Vp [m/s]':>9} {'status':<14} {'T [s]':>7} {'start [J]':>10} "
           f"{'mid-step [J]':>13} {'total [J]':>10}")
@@ -262,7 +254,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     out = _check_out_dir(args.out)
     progress = Progress(args.quiet, interval=0.0)
     t0 = time.perf_counter()
-    s = run_reproduce(out, quick=args.quick, progress=progress)
+    run_reproduce(out, quick=args.quick, progress=progress)
     progress.done()
     print(f"report: {out}/index.html and {out}/REPORT.md ({time.perf_counter() - t0:.0f} s)")
     return 0

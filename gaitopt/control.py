@@ -147,17 +147,9 @@ def parse_controller(data: Mapping[str, Any], source: str = "<controller>") -> C
 
 
 def load_controller(path) -> ControllerSpec:
-    import tomllib
-    from pathlib import Path
-    path = Path(path)
-    if not path.is_file():
-        raise SpecError("no such controller file", source=str(path))
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"not valid TOML: {exc}", source=str(path)) from None
-    return parse_controller(data, str(path))
+    """Read and validate a controller file."""
+    from .spec import read_toml
+    return parse_controller(read_toml(path, "controller file"), str(path))
 
 
 # ------------------------------------------------------------------ laws
@@ -201,7 +193,7 @@ def reference_function(gait: Gait) -> ca.Function:
         idx = np.nonzero(np.r_[tt[1:] > tt[:-1], True])[0]
         tt = tt[idx]
     else:
-        tt, idx = gait._unique_grid()
+        tt, idx = gait.unique_grid()
         arrays = [gait.q, gait.dq, gait.ddq]
     tt = tt - tt[0]
     t = ca.MX.sym("t")
@@ -217,7 +209,7 @@ def reference_function(gait: Gait) -> ca.Function:
 def auto_eta(spec: ControllerSpec, true_model: BipedModel, estimated: BipedModel,
              gait: Gait) -> np.ndarray:
     """η_i = safety · max_t |Δ_i(t)| + floor, with Δ the model error along the reference."""
-    _, idx = gait._unique_grid()
+    _, idx = gait.unique_grid()
     q, dq, ddq = gait.q[idx].T, gait.dq[idx].T, gait.ddq[idx].T
     tau_hat = np.array(estimated.inverse_dynamics(q, dq, ddq))
     tau_true = np.array(true_model.inverse_dynamics(q, dq, ddq))

@@ -45,6 +45,7 @@ from .gait import Gait, HeelStrike, Injection
 from .gaitfuncs import GaitConstraints, GaitDesign
 from .impact import impact_is_physical
 from .model import BipedModel
+from .rootfind import first_crossing
 
 log = logging.getLogger(__name__)
 
@@ -202,46 +203,14 @@ class GaitDesigner:
         return np.array(self._events(x)).ravel()     # x_e, y_e, q4, m, hip height
 
     def _locate(self, x: np.ndarray, h_hi: float, g, g_tol: float = 0.0) -> float:
-        """Smallest h in (0, h_hi] with g(state(h)) >= 0, given g(state(0)) < 0; stops when
-        the bracket is shorter than ``event_tol`` or when 0 <= g <= ``g_tol``.
-
-        Illinois false position, falling back to bisection where IDAS fails (a failure
-        counts as "past the event": the solution ceases to exist beyond an impasse)."""
-        lo, hi = 0.0, h_hi
-        g_lo = g(x)
-        g_hi = None
-        try:
-            g_hi = g(self._integrate(x, hi)[0])
-        except _StepFailed:
-            pass
-        side = 0
-        tol = self.settings.event_tol
-        for _ in range(200):
-            if hi - lo <= tol:
-                break
-            if g_hi is not None and g_hi > g_lo and g_hi - g_lo > 0:
-                mid = lo + (hi - lo) * (-g_lo) / (g_hi - g_lo)
-                mid = min(max(mid, lo + 0.05 * (hi - lo)), hi - 0.05 * (hi - lo))
-            else:
-                mid = 0.5 * (lo + hi)
+        """Smallest h in (0, h_hi] with g(state(h)) >= 0, given g(state(0)) < 0; an IDAS
+        failure counts as "past the event" (the solution ceases to exist beyond an impasse)."""
+        def g_at(h: float) -> float | None:
             try:
-                g_mid = g(self._integrate(x, mid)[0])
+                return g(self._integrate(x, h)[0])
             except _StepFailed:
-                hi, g_hi = mid, None
-                continue
-            if g_mid >= 0:
-                hi, g_hi = mid, g_mid
-                if g_mid <= g_tol:
-                    break
-                if side == 1:
-                    g_lo *= 0.5
-                side = 1
-            else:
-                lo, g_lo = mid, g_mid
-                if side == -1 and g_hi is not None:
-                    g_hi *= 0.5
-                side = -1
-        return hi
+                return None
+        return first_crossing(g_at, h_hi, g(x), self.settings.event_tol, g_tol)
 
     def _injection(self, q: np.ndarray, dq: np.ndarray, policy: InjectionPolicy,
                    kind: str) -> np.ndarray:

@@ -163,15 +163,16 @@ class Gait:
         """(q, dq, ddq) at time(s) ``t``, linearly interpolated and right-continuous at
         injections (the post-jump value); clipped to the step."""
         t = np.asarray(t, float)
-        tt, idx = self._unique_grid()
+        tt, idx = self.unique_grid()
         out = []
         for arr in (self.q, self.dq, self.ddq):
             a = arr[idx]
             out.append(np.stack([np.interp(t, tt, a[:, j]) for j in range(5)], axis=-1))
         return out[0], out[1], out[2]
 
-    def _unique_grid(self) -> tuple[np.ndarray, np.ndarray]:
-        # keep the last sample of each repeated time (the state after a jump)
+    def unique_grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """(times, sample indices) with each repeated time (an injection) kept once, as the
+        state after the jump."""
         t = self.t
         keep = np.r_[t[1:] > t[:-1], True]
         return t[keep], np.nonzero(keep)[0]

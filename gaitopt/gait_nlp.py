@@ -23,7 +23,6 @@ sweep with warm starts.
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable

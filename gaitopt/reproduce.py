@@ -57,7 +57,7 @@ def run_reproduce(out: Path, quick: bool = False,
     # ---------------------------------------------------------- 5.2 designs
     say("[1/6] designing the four thesis gaits (IDAS) and comparing energy")
     specs = [load_problem(P / f"thesis-case{k}.toml") for k in (1, 2, 3, 4)]
-    energy = run_energy_comparison(specs, out / "design")
+    energy, designed = run_energy_comparison(specs, out / "design")
     rows = energy["rows"]
     summary["design"] = energy
     fast = rows[-1]
@@ -182,9 +182,7 @@ def run_reproduce(out: Path, quick: bool = False,
 
     # ------------------------------------------------------------- control
     say("[5/6] controllers x uncertainty cases")
-    from .design import design_gait
-    from .model import BipedModel
-    thesis_ref = design_gait(specs[3], BipedModel(specs[3].params))
+    thesis_ref = designed[-1]              # the fast case, designed in stage 1
     ctrls = [load_controller(C / f) for f in ("ctc.toml", "smc.toml", "smc-robust.toml")]
     pinned = SimulationSettings(stance_foot="pinned", steps=steps)
     rep.heading("Tracking control under parametric uncertainty (§5.3)")

@@ -33,6 +33,7 @@ from . import codegen
 from .control import ControllerSpec, Uncertainty, control_law, reference_function, resolve_eta
 from .gait import Gait
 from .model import BipedModel
+from .rootfind import first_crossing
 
 log = logging.getLogger(__name__)
 
@@ -253,23 +254,11 @@ class ClosedLoop:
         return res
 
     def _locate(self, call, x, z, t_ref, Tf) -> float:
-        """Time inside the period where the swing foot reaches the ground (false position)."""
-        lo, hi = 0.0, Tf
-        y_lo = call(x, z, t_ref, 0.0)[5][1]
-        y_hi = call(x, z, t_ref, Tf)[5][1]
-        if y_lo <= 0:
+        """Time inside the period where the swing foot reaches the ground, to 1e-9 s."""
+        y0 = call(x, z, t_ref, 0.0)[5][1]
+        if y0 <= 0:
             return 0.0
-        for _ in range(60):
-            mid = lo + (hi - lo) * y_lo / (y_lo - y_hi) if y_lo != y_hi else 0.5 * (lo + hi)
-            mid = min(max(mid, lo + 0.02 * (hi - lo)), hi - 0.02 * (hi - lo))
-            y = call(x, z, t_ref, mid)[5][1]
-            if y > 0:
-                lo, y_lo = mid, y
-            else:
-                hi, y_hi = mid, y
-            if hi - lo < 1e-9:
-                break
-        return hi
+        return first_crossing(lambda dt: -call(x, z, t_ref, dt)[5][1], Tf, -y0, 1e-9)
 
 
 class _BufferedCall:

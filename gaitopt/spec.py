@@ -277,18 +277,22 @@ def apply_overrides(data: dict, overrides: Iterable[str], source: str) -> dict:
     return data
 
 
-def load_problem(path: str | Path, overrides: Iterable[str] = ()) -> ProblemSpec:
-    """Read, override and validate a problem file."""
+def read_toml(path: str | Path, what: str = "file") -> dict:
+    """A TOML file as a dict; SpecError naming the file if it is missing or not TOML."""
     path = Path(path)
-    source = str(path)
     if not path.is_file():
-        raise SpecError("no such problem file", source=source)
+        raise SpecError(f"no such {what}", source=str(path))
     try:
         with path.open("rb") as fh:
-            data = tomllib.load(fh)
+            return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"not valid TOML: {exc}", source=source) from None
+        raise SpecError(f"not valid TOML: {exc}", source=str(path)) from None
     except UnicodeDecodeError:
-        raise SpecError("not a text (UTF-8) TOML file", source=source) from None
-    data = apply_overrides(data, overrides, source)
+        raise SpecError("not a text (UTF-8) TOML file", source=str(path)) from None
+
+
+def load_problem(path: str | Path, overrides: Iterable[str] = ()) -> ProblemSpec:
+    """Read, override and validate a problem file."""
+    source = str(path)
+    data = apply_overrides(read_toml(path, "problem file"), overrides, source)
     return parse_problem(data, source)

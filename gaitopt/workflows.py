@@ -53,8 +53,9 @@ def run_design(spec: ProblemSpec, out: Path, progress: Progress = None) -> tuple
 
 
 def run_energy_comparison(specs: Sequence[ProblemSpec], out: Path,
-                          progress: Progress = None) -> dict:
-    """Design every problem, overlay the energy profiles, tabulate energy input per speed."""
+                          progress: Progress = None) -> tuple[dict, list[Gait]]:
+    """Design every problem, overlay the energy profiles, tabulate energy input per speed.
+    Returns the summary and the gaits, both in order of speed."""
     for spec in specs:
         if spec.kind != "design":
             raise SpecError("gaitopt energy compares designed gaits (kind = \"design\")",
@@ -66,15 +67,12 @@ def run_energy_comparison(specs: Sequence[ProblemSpec], out: Path,
             progress(f"[{k + 1}/{len(specs)}] designing {spec.name} (Vp = {spec.design.speed} m/s)")
         model = BipedModel(spec.params)
         gait = design_gait(spec, model)
-        write_design_results(out / spec.name, spec, gait, model)
+        s = write_design_results(out / spec.name, spec, gait, model)
         gaits.append(gait)
-        rows.append({"problem": spec.name, "speed": spec.design.speed, "status": gait.status,
-                     "step_period": gait.step_period,
-                     "energy_input_start": sum(i.dV for i in gait.injections if i.kind == "start"),
-                     "energy_input_mid_step": sum(i.dV for i in gait.injections
-                                                  if i.kind != "start"),
-                     "energy_input": gait.energy_input, "injection_count": len(gait.injections),
-                     "repeatability_error": gait.repeatability_error(model.R)})
+        rows.append({"problem": spec.name, "speed": spec.design.speed,
+                     **{k: s[k] for k in ("status", "step_period", "energy_input_start",
+                                          "energy_input_mid_step", "energy_input",
+                                          "injection_count", "repeatability_error")}})
     order = sorted(range(len(rows)), key=lambda i: rows[i]["speed"])
     rows = [rows[i] for i in order]
     gaits = [gaits[i] for i in order]
@@ -88,7 +86,7 @@ def run_energy_comparison(specs: Sequence[ProblemSpec], out: Path,
     summary = {"rows": rows, "energy_input_grows_with_speed": monotone,
                "speeds": speeds, "energy_input": inputs}
     io.write_json(out / "summary.json", summary)
-    return summary
+    return summary, gaits
 
 
 def write_nlp_results(out: Path, spec: ProblemSpec, nlp, res) -> dict:

@@ -3,15 +3,11 @@
 Tolerances: CTC error against the analytic critically damped solution 1e-6 rad (RK4,
 torque recomputed at every stage); generated C against in-process 1e-10.
 """
-from dataclasses import replace
-
-import casadi as ca
 import numpy as np
 import pytest
 
 from gaitopt import codegen
-from gaitopt.control import (ControllerSpec, Uncertainty, control_law, load_controller,
-                             parse_controller, reference_function)
+from gaitopt.control import ControllerSpec, Uncertainty, load_controller, parse_controller
 from gaitopt.optimize import solve_problem
 from gaitopt.simulate import ClosedLoop, SimulationSettings
 from gaitopt.spec import parse_problem

@@ -3,6 +3,8 @@
 Tolerances: stabilised residual rows 1e-8 (IDAS rtol = atol = 1e-10), energy between
 injections 1e-6 J, heel-strike foot height 1e-9 m.
 """
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,8 +12,15 @@ from gaitopt import SpecError
 from gaitopt.dae import GaitDesigner, InjectionPolicy, IntegratorSettings
 from gaitopt.gaitfuncs import GaitConstraints, GaitDesign
 from gaitopt.model import THESIS_INITIAL_POSTURE
+from gaitopt.spec import load_problem
 
 Q0 = np.array(THESIS_INITIAL_POSTURE)
+PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+
+
+def start_energy(case: int) -> float:
+    """The start energy a thesis problem file carries (found by the start-energy search)."""
+    return load_problem(PROBLEMS / f"thesis-case{case}.toml").injection.start_energy
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +30,7 @@ def fast_designer(model):
 
 @pytest.fixture(scope="module")
 def fast_gait(fast_designer):
-    return fast_designer.design(Q0, policy=InjectionPolicy(start_energy=10.456))
+    return fast_designer.design(Q0, policy=InjectionPolicy(start_energy=start_energy(4)))
 
 
 def test_constraint_functions_match_their_definitions(model, rng):
@@ -113,7 +122,7 @@ def test_energy_constant_between_injections_and_jumps_by_recorded_amount(fast_ga
         assert V[k[-1]] - V[k[-2]] == pytest.approx(inj.dV, abs=1e-9)
         assert inj.dV > 0
     assert fast_gait.injections[0].kind == "start"
-    assert fast_gait.injections[0].dV == pytest.approx(10.456, abs=1e-9)
+    assert fast_gait.injections[0].dV == pytest.approx(start_energy(4), abs=1e-9)
 
 
 def test_heel_strike_where_foot_height_crosses_zero(fast_gait, model):
@@ -137,9 +146,9 @@ def test_fast_case_is_near_the_thesis(fast_gait, model):
 
 def test_energy_input_needed_at_start_and_grows_with_speed(model):
     inputs = []
-    for vp, E0 in ((0.5596, 3.633), (1.4502, 10.456)):
+    for vp, case in ((0.5596, 1), (1.4502, 4)):
         g = GaitDesigner(model, GaitDesign(speed=vp)).design(
-            Q0, policy=InjectionPolicy(start_energy=E0))
+            Q0, policy=InjectionPolicy(start_energy=start_energy(case)))
         assert g.completed
         inputs.append(g.energy_input)
     assert inputs[1] > inputs[0]
