@@ -84,12 +84,6 @@ class _IterationProgress(ca.Callback):
         return [0]
 
 
-def _smax(x, eps=1.0):
-    """Smooth max(x, 0) for powers in W: (x + sqrt(x² + ε²)) / 2 exceeds max(x, 0) by at most
-    ε/2 = 0.5 W (0.15 J over a 0.3 s step) and is not too sharp for Ipopt."""
-    return 0.5 * (x + ca.sqrt(x * x + eps * eps))
-
-
 @dataclass(frozen=True)
 class Verification:
     """Independent checks of a solved gait (other expressions than the NLP's constraints).
@@ -157,7 +151,15 @@ class GaitNLP:
                  design: GaitDesign | None = None, verbose: bool = False):
         t0 = time.perf_counter()
         self.model, self.spec, self.kind, self.design = model, spec, kind, design
-        L = self.layout = CollocationLayout(spec.intervals, spec.scheme, spec.degree)
+        # only the problem's own terms (and torque_squared, the first stage of a
+        # continuation) enter the graph; their weights are parameters
+        active = {k for k, v in spec.objective.items() if v > 0} | {"torque_squared"}
+        # positive parts enter through epigraph slacks s >= x, s >= 0 (exact and smooth):
+        # one per point for the total power, five for the joint powers
+        self._slack_energy = "positive_energy" in active
+        self._slack_joints = bool(active & {"positive_work", "cost_of_transport"})
+        n_slack = int(self._slack_energy) + 5 * int(self._slack_joints)
+        L = self.layout = CollocationLayout(spec.intervals, spec.scheme, spec.degree, n_slack)
         M, m = L.n_points, model
         # Everything evaluated point by point is one SX Function, mapped over the mesh in
         # MX: derivatives are then built per point (fast to construct, small C).
@@ -167,17 +169,17 @@ class GaitNLP:
         xc3_s = m.torso_com(qs)[0]
         point = ca.Function("gait_point", [qs, dqs, ddqs, taus], [
             m.dynamics_residual(qs, dqs, ddqs, taus), foot_s, grf_s,
-            ca.sum1(taus * dqs), ca.sumsqr(taus), ca.sum1(_smax(taus * dqs)),
-            xc3_s, ca.jtimes(xc3_s, qs, dqs)],
+            taus * dqs, ca.sumsqr(taus), xc3_s, ca.jtimes(xc3_s, qs, dqs)],
             ["q", "dq", "ddq", "tau"],
-            ["dyn", "foot", "grf", "power", "tau_sq", "pos_work", "xc3", "vc3"],
+            ["dyn", "foot", "grf", "joint_power", "tau_sq", "xc3", "vc3"],
             self._point_opts)
         w = ca.MX.sym("w", L.n_w)
         # parameters: step_length, speed, μ at the mesh points, then the objective weights
         p = ca.MX.sym("p", 3 + len(OBJECTIVES))
         V = L.unpack(w)
         T, Q, DQ, DDQ, TAU = V["T"], V["q"], V["dq"], V["ddq"], V["tau"]
-        dyn, foot, grf, power, tau_sq, pos_work, xc3, vc3 = point.map(M, "serial")(Q, DQ, DDQ, TAU)
+        dyn, foot, grf, joint_power, tau_sq, xc3, vc3 = point.map(M, "serial")(Q, DQ, DDQ, TAU)
+        power = ca.sum1(joint_power)
         self._groups: list[tuple[str, int, int]] = []
         g, lbg, ubg = [], [], []
 
@@ -229,8 +231,13 @@ class GaitNLP:
             knees = L.state_between(T, X, F, s_loc)[[1, 4], :]
             add(f"knee_between_points_{s_loc}", knees, spec.knee_min, np.inf)
         theta3 = Q[0, :] - Q[1, :] - Q[2, :]
+        # Equalities implied by others are left out: redundant equations make the constraint
+        # Jacobian rank deficient and stall Ipopt.  Relabelling keeps the torso angle and
+        # mirrors the feet about the torso, so with q(0) = R q(T) imposed, S1 and S4 at the
+        # first point repeat S1 and S4 at the last; S2 at a start from rest reads 0 = 0.
+        after_start = slice(1, M)
         if spec.erect_torso or kind == "constraint_functions":
-            add("erect_torso_S1", theta3, 0, 0)
+            add("erect_torso_S1", theta3[after_start], 0, 0)
         elif spec.torso_tilt_max is not None:
             add("torso_tilt", theta3, -spec.torso_tilt_max, spec.torso_tilt_max)
         sigma = spec.knee_bias if spec.knee_bias is not None else (
@@ -239,29 +246,37 @@ class GaitNLP:
             add("knee_bias_S3", Q[1, :] - sigma, 0, 0)
         if kind == "constraint_functions":
             if spec.start_from_rest:       # the thesis's S2' = λ S2 from S2(0) = -Vp
-                tp = ca.DM(frac).T * T
-                add("speed_S2", vc3 - p[1] * (1 - ca.exp(design.lam * tp)), 0, 0)
+                tp = ca.DM(frac[1:]).T * T
+                add("speed_S2", vc3[after_start] - p[1] * (1 - ca.exp(design.lam * tp)), 0, 0)
             else:
                 add("speed_S2", vc3 - p[1], 0, 0)
-            add("coordination_S4", 2 * xc3 - foot[0, :], 0, 0)
+            add("coordination_S4", (2 * xc3 - foot[0, :])[after_start], 0, 0)
 
         # ---- objective
         c = ca.DM(L.quadrature_weights())
         mgL = m.params.total_mass * m.params.g * ca.fmax(foot[0, -1], 1e-3)
-        terms = {
-            "torque_squared": T * ca.mtimes(tau_sq, c),
-            "positive_work": T * ca.mtimes(pos_work, c),
-            "cost_of_transport": T * ca.mtimes(pos_work, c) / mgL,
-            "energy_rate_squared": T * ca.mtimes(power ** 2, c),
-            "positive_energy": T * ca.mtimes(_smax(power), c),
+        integral = lambda row: T * ca.mtimes(row, c)
+        S = V["slack"]
+        if self._slack_energy:
+            add("positive_energy_slack", S[0, :] - power, 0, np.inf)
+        if self._slack_joints:
+            add("positive_work_slack", S[-5:, :] - joint_power, 0, np.inf)
+        pos_work_exact = integral(ca.sum1(ca.fmax(joint_power, 0)))
+        pos_work = integral(ca.sum1(S[-5:, :])) if self._slack_joints else pos_work_exact
+        terms = {        # as optimised (slacks equal the positive parts at an optimum)
+            "torque_squared": integral(tau_sq),
+            "positive_work": pos_work,
+            "cost_of_transport": pos_work / mgL,
+            "energy_rate_squared": integral(power ** 2),
+            "positive_energy": integral(S[0, :]) if self._slack_energy else None,
         }
-        # only the problem's own terms (and torque_squared, the first stage of a
-        # continuation) enter the graph; their weights are parameters
-        active = {k for k, v in spec.objective.items() if v > 0} | {"torque_squared"}
         J = sum(p[3 + k] * terms[name] for k, name in enumerate(OBJECTIVES) if name in active)
-        self._terms = ca.Function("objective_terms", [w, p], [ca.vertcat(*terms.values())],
+        # reported: the exact positive parts, evaluated from the profile itself
+        exact = dict(terms, positive_work=pos_work_exact, cost_of_transport=pos_work_exact / mgL,
+                     positive_energy=integral(ca.fmax(power, 0)))
+        self._terms = ca.Function("objective_terms", [w, p], [ca.vertcat(*exact.values())],
                                   ["w", "p"], ["terms"])
-        self.term_names = tuple(terms)
+        self.term_names = tuple(exact)
 
         # ---- bounds
         lbx = np.full(L.n_w, -np.inf)
@@ -278,8 +293,10 @@ class GaitNLP:
         lows, highs = rep(lo), rep(hi)
         if spec.start_from_rest:
             lows[1][0] = highs[1][0] = 0.0          # dq(0) = 0
-        lbx = L.pack(spec.period_min, *lows, np.full(7, -np.inf), np.full(2, -np.inf))
-        ubx = L.pack(spec.period_max, *highs, np.full(7, np.inf), np.full(2, np.inf))
+        lbx = L.pack(spec.period_min, *lows, np.full(7, -np.inf), np.full(2, -np.inf),
+                     np.zeros((M, n_slack)))
+        ubx = L.pack(spec.period_max, *highs, np.full(7, np.inf), np.full(2, np.inf),
+                     np.full((M, n_slack), np.inf))
         self.lbx, self.ubx = lbx, ubx
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self._g_fun = ca.Function("nlp_constraints", [w, p], [ca.vertcat(*g)], ["w", "p"], ["g"])
@@ -290,7 +307,10 @@ class GaitNLP:
                       "acceptable_constr_viol_tol": spec.ipopt.acceptable_constr_viol_tol,
                       "linear_solver": spec.ipopt.linear_solver,
                       "print_level": 5 if verbose else 0, "sb": "yes",
-                      "mu_strategy": "adaptive"}
+                      "mu_strategy": spec.ipopt.mu_strategy,
+                      # regularise the constraint Jacobian at every iteration, not only after
+                      # Ipopt has detected it to be rank deficient
+                      "perturb_always_cd": "yes" if spec.ipopt.jacobian_regularization else "no"}
         nlp = {"x": w, "p": p, "f": J, "g": ca.vertcat(*g)}
         self._progress = _IterationProgress(L.n_w, int(nlp["g"].numel()), 3 + len(OBJECTIVES))
         opts = {"ipopt": ipopt_opts, "print_time": False,
@@ -354,7 +374,15 @@ class GaitNLP:
             self.spec.speed if self.spec.speed is not None else
             (self.design.speed if self.design else 0.0))
         mu = self.spec.friction * (1.0 - self.spec.friction_margin)
-        weights = weights if weights is not None else self.spec.objective
+        weights = dict(weights if weights is not None else self.spec.objective)
+        # a slack whose term has zero weight would be pushed to infinity by Ipopt's barrier
+        # (its optimum under the barrier is s ≈ 2 μ / price); it gets a small price instead
+        slacked = (("positive_energy",) if self._slack_energy else ()) + (
+            ("positive_work",) if self._slack_joints else ())
+        if not any(weights.get(k, 0.0) > 0 for k in
+                   slacked + (("cost_of_transport",) if self._slack_joints else ())):
+            for k in slacked:
+                weights[k] = 1e-2
         return np.r_[sl, sp, mu, [float(weights.get(k, 0.0)) for k in OBJECTIVES]]
 
     def solve(self, w0: np.ndarray, step_length: float | None = None,
@@ -364,6 +392,7 @@ class GaitNLP:
         """Solve from ``w0`` for the given targets (and objective weights, default the
         problem's); ``progress(iteration, objective)`` is called at every Ipopt iteration."""
         p = self.targets(step_length, speed, weights)
+        w0 = self.with_slacks(w0)
         self._progress.report, self._progress.k = progress, 0
         args = dict(x0=w0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         if lam_g0 is not None:
@@ -384,6 +413,19 @@ class GaitNLP:
         object.__setattr__(res, "_lam", (np.array(sol["lam_g"]).ravel(),
                                          np.array(sol["lam_x"]).ravel()))
         return res
+
+    def with_slacks(self, w: np.ndarray) -> np.ndarray:
+        """``w`` with every slack set to its least feasible value, the positive part of the
+        power it bounds (the optimal slack for that profile)."""
+        L = self.layout
+        if L.n_slack == 0:
+            return np.asarray(w, float)
+        v = L.unpack(w)
+        jp = v["tau"] * v["dq"]
+        cols = ([jp.sum(axis=1, keepdims=True)] if self._slack_energy else []) + (
+            [jp] if self._slack_joints else [])
+        return L.pack(v["T"], v["q"], v["dq"], v["ddq"], v["tau"], v["impact_velocity"],
+                      v["impulse"], np.maximum(np.hstack(cols), 0.0))
 
     def worst_violation(self, w: np.ndarray, p: np.ndarray) -> tuple[str, float]:
         gv = np.array(self._g_fun(w, p)).ravel()

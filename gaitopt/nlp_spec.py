@@ -41,6 +41,8 @@ class IpoptSpec:
     acceptable_constr_viol_tol: float = 1e-2
     linear_solver: str = "mumps"
     compile: str = "fast"       # "off" | "fast" (C at -O0) | "optimized" (C at -O1)
+    mu_strategy: str = "adaptive"   # Ipopt's barrier update: "adaptive" | "monotone"
+    jacobian_regularization: bool = False   # Ipopt's perturb_always_cd
 
 
 @dataclass(frozen=True)
@@ -156,7 +158,8 @@ def parse_nlp_section(data, kind: str) -> NLPSpec:
     if guess.source == "file" and not guess.file:
         raise SpecError("source \"file\" needs file = \"gait.npz\"", key="nlp.initial_guess.file")
     ip = t.sub("ipopt", ("max_iter", "tol", "constr_viol_tol", "acceptable_tol",
-                         "acceptable_constr_viol_tol", "linear_solver", "compile"))
+                         "acceptable_constr_viol_tol", "linear_solver", "compile",
+                         "mu_strategy", "jacobian_regularization"))
     ipopt = IpoptSpec(max_iter=ip.integer("max_iter", 1000, minimum=1),
                       tol=ip.number("tol", 1e-8, positive=True),
                       constr_viol_tol=ip.number("constr_viol_tol", 1e-9, positive=True),
@@ -164,7 +167,10 @@ def parse_nlp_section(data, kind: str) -> NLPSpec:
                       acceptable_constr_viol_tol=ip.number("acceptable_constr_viol_tol", 1e-2,
                                                            positive=True),
                       linear_solver=ip.string("linear_solver", "mumps"),
-                      compile=ip.string("compile", "fast", choices=("off", "fast", "optimized")))
+                      compile=ip.string("compile", "fast", choices=("off", "fast", "optimized")),
+                      mu_strategy=ip.string("mu_strategy", "adaptive",
+                                            choices=("adaptive", "monotone")),
+                      jacobian_regularization=ip.boolean("jacobian_regularization", False))
     spec = NLPSpec(
         intervals=t.integer("intervals", 40, minimum=2),
         scheme=t.string("scheme", "hermite_simpson", choices=SCHEMES),

@@ -7,24 +7,28 @@ from gaitopt.collocation import SCHEMES, CollocationLayout
 
 
 @pytest.mark.parametrize("scheme", SCHEMES)
-def test_pack_unpack_roundtrip(scheme, rng):
-    L = CollocationLayout(7, scheme, 3)
+@pytest.mark.parametrize("n_slack", [0, 1])
+def test_pack_unpack_roundtrip(scheme, n_slack, rng):
+    L = CollocationLayout(7, scheme, 3, n_slack)
     w = rng.normal(size=L.n_w)
     v = L.unpack(w)
-    w2 = L.pack(v["T"], v["q"], v["dq"], v["ddq"], v["tau"], v["impact_velocity"], v["impulse"])
+    assert v["slack"].shape == (L.n_points, n_slack)
+    w2 = L.pack(v["T"], v["q"], v["dq"], v["ddq"], v["tau"], v["impact_velocity"], v["impulse"],
+                v["slack"])
     np.testing.assert_array_equal(w2, w)
 
 
 def test_symbolic_unpack_matches_numeric(rng):
-    L = CollocationLayout(4, "hermite_simpson")
+    L = CollocationLayout(4, "hermite_simpson", n_slack=1)
     w = ca.SX.sym("w", L.n_w)
     sym = L.unpack(w)
-    f = ca.Function("f", [w], [sym["q"], sym["tau"], sym["T"], sym["impulse"]])
+    f = ca.Function("f", [w], [sym["q"], sym["tau"], sym["T"], sym["impulse"], sym["slack"]])
     wn = rng.normal(size=L.n_w)
     num = L.unpack(wn)
-    q, tau, T, F = f(wn)
+    q, tau, T, F, S = f(wn)
     np.testing.assert_allclose(np.array(q).T, num["q"])
     np.testing.assert_allclose(np.array(tau).T, num["tau"])
+    np.testing.assert_allclose(np.array(S).T, num["slack"])
     assert float(T) == num["T"] and np.allclose(np.array(F).ravel(), num["impulse"])
 
 
