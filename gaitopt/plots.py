@@ -63,6 +63,30 @@ def energy_profile(gait: Gait, title: str = "") -> Figure:
     return fig
 
 
+def power_profile(t: np.ndarray, tau: np.ndarray, dq: np.ndarray, windows: dict,
+                  title: str = "") -> Figure:
+    """Rate of change of the mechanical energy dV/dt = τ·dq, its positive part shaded, and
+    the energy that goes in in every window (``results.energy_input_windows``)."""
+    P = np.sum(np.asarray(tau) * np.asarray(dq), axis=1)
+    fig = Figure(figsize=(7.5, 4.2))
+    ax = fig.add_subplot()
+    ax.plot(t, P, color="k", lw=1.0)
+    ax.fill_between(t, 0, P, where=P > 0, color="C3", alpha=0.35, lw=0, label="energy in")
+    ax.fill_between(t, 0, P, where=P < 0, color="C0", alpha=0.25, lw=0, label="energy out")
+    for w in windows["windows"]:
+        ax.annotate(f"{w['energy']:.2f} J", ((w["t_start"] + w["t_end"]) / 2, w["peak_power"]),
+                    ha="center", va="bottom", fontsize=8)
+    ax.axhline(0, color="0.5", lw=0.6)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("dV/dt = τ·dq [W]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or f"Energy flow: {windows['positive_input']:.2f} J in, "
+                          f"{windows['removed']:.2f} J out")
+    fig.tight_layout()
+    return fig
+
+
 def line_figure(series, xlabel: str, ylabel: str, title: str,
                 size=(7.5, 4.2)) -> Figure:
     """One axes of labelled lines: ``series`` is a list of (x, y, label)."""

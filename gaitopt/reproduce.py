@@ -118,8 +118,19 @@ def run_reproduce(out: Path, quick: bool = False,
                                                           "step_period", "energy_input")}
         summary["constant_energy"]["continuation_ipopt_status"] = res.ipopt_status
         e_in = ce["objective_terms"]["positive_energy"]
+        win = ce["energy_input_windows"]
+        summary["constant_energy"]["positive_energy_input"] = e_in
+        summary["constant_energy"]["energy_input_windows"] = win
+        joints = ("stance ankle", "stance knee", "stance hip", "swing hip", "swing knee")
+        where = "; ".join(
+            f"{w['energy']:.2f} J in {w['t_start']:.3f}-{w['t_end']:.3f} s ("
+            + ", ".join(f"{n} {e:+.2f} J" for n, e in zip(joints, w["joint_work"])
+                        if abs(e) >= 0.01) + ")" for w in win["windows"])
         if res.success:
-            what = f"the least positive energy input is {e_in:.2f} J"
+            reg = {k: v for k, v in spec.nlp.objective.items() if k != "positive_energy"}
+            what = (f"the least positive energy input is {e_in:.2f} J (with the regularising "
+                    f"terms {', '.join(f'{k} x {v:g}' for k, v in reg.items())}); where it "
+                    f"goes in: {where}; {win['removed']:.3f} J is taken out")
         elif use_first:
             what = (f"the torque-squared stage gives a verified profile with {e_in:.2f} J of "
                     f"positive energy input, an upper bound on the least input; the "
@@ -128,8 +139,16 @@ def run_reproduce(out: Path, quick: bool = False,
         else:
             what = f"no verified profile (Ipopt {res.ipopt_status})"
         rep.para(f"S1-S4 held along a step from rest, positions repeatable, knees never "
-                 f"hyperextended, impact physical; T in [0.30, 0.34] s: {what}. The DAE's "
-                 f"injection policy puts in {fast['energy_input']:.2f} J at the same speed.")
+                 f"hyperextended, impact physical; T in [{spec.nlp.period_min:g}, "
+                 f"{spec.nlp.period_max:g}] s, solved T = {ce['step_period']:.3f} s: {what}. "
+                 f"The DAE's "
+                 f"injection policy puts in {fast['energy_input']:.2f} J at the same speed."
+                 + (f" No energy goes in after {win['windows'][-1]['t_end']:.3f} s: for the "
+                    f"last {1 - win['windows'][-1]['t_end'] / ce['step_period']:.0%} of the "
+                    f"step the swing leg is carried over by gravity and momentum alone."
+                    if res.success and win["windows"] else ""))
+        rep.figure("constant_energy/power.png", "Where the energy goes in: dV/dt of the "
+                   "reported S1-S4 profile")
         rep.figure("constant_energy/energy.png", "Energy profile of the reported S1-S4 profile")
     except (SolverError, SpecError, RuntimeError) as exc:
         summary["constant_energy"] = {"status": "failed", "reason": str(exc)}

@@ -60,6 +60,40 @@ def injection_table(gait: Gait) -> list[dict[str, Any]]:
     return [inj.as_dict() for inj in gait.injections]
 
 
+def energy_input_windows(t: np.ndarray, tau: np.ndarray, dq: np.ndarray,
+                         min_share: float = 0.01) -> dict[str, Any]:
+    """Where the mechanical energy V goes in: the windows of positive power dV/dt = τ·dq.
+
+    ``t`` (n,), ``tau`` and ``dq`` (n, 5) on a fine grid.  Returns the total positive input
+    ∫max(dV/dt, 0) dt (trapezoidal), the removed energy, and every window carrying at least
+    ``min_share`` of the input, with its times, energy, peak power and the net work of each
+    joint in it (which sums to the window's energy).
+    """
+    jp = np.asarray(tau) * np.asarray(dq)
+    P = jp.sum(axis=1)
+    pos = np.maximum(P, 0.0)
+    trap = lambda y, x: float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(x)))
+    total_in = trap(pos, t)
+    removed = trap(np.maximum(-P, 0.0), t)
+    windows, k, n = [], 0, len(t)
+    while k < n:
+        if P[k] <= 0:
+            k += 1
+            continue
+        a = k
+        while k < n and P[k] > 0:
+            k += 1
+        i0, i1 = max(a - 1, 0), min(k, n - 1)       # include the zero crossings' neighbours
+        e = trap(pos[i0:i1 + 1], t[i0:i1 + 1])
+        if total_in > 0 and e >= min_share * total_in:
+            windows.append({"t_start": float(t[a]), "t_end": float(t[k - 1]), "energy": e,
+                            "peak_power": float(P[a:k].max()),
+                            "joint_work": [trap(jp[i0:i1 + 1, j], t[i0:i1 + 1])
+                                           for j in range(jp.shape[1])]})
+    return {"positive_input": total_in, "removed": removed, "windows": windows,
+            "in_listed_windows": float(sum(w["energy"] for w in windows))}
+
+
 def nlp_summary(res, nlp, spec) -> dict[str, Any]:
     """``summary.json`` of ``gaitopt optimize`` (issue contract keys first)."""
     g, v = res.gait, res.verification
@@ -103,4 +137,6 @@ def nlp_summary(res, nlp, spec) -> dict[str, Any]:
         "targets": res.targets,
         "q_start": g.q[0], "dq_start": g.dq[0], "q_end": g.q[-1], "dq_end": g.dq[-1],
         "energy_rate_abs_max": float(np.abs(power).max()),
+        "energy_input_windows": energy_input_windows(
+            g.info["t_fine"], g.info["tau_fine"], g.info["dq_fine"]),
     }

@@ -103,6 +103,11 @@ def write_nlp_results(out: Path, spec: ProblemSpec, nlp, res) -> dict:
     io.save_figure(plots.joint_profiles(gait, "tau", f"Torques, {title}"), out / "torques.png")
     io.save_figure(plots.ground_reaction(gait), out / "ground_reaction.png")
     io.save_figure(plots.energy_profile(gait, f"Mechanical energy, {title}"), out / "energy.png")
+    win = summary["energy_input_windows"]
+    io.save_figure(plots.power_profile(
+        gait.info["t_fine"], gait.info["tau_fine"], gait.info["dq_fine"], win,
+        f"Energy flow, {spec.name}: {win['positive_input']:.2f} J in, "
+        f"{win['removed']:.2f} J out"), out / "power.png")
     io.save_figure(plots.stick_figure(gait, nlp.model.joint_positions, title=f"Stick figure, {title}"),
                    out / "stick.png")
     io.write_json(out / "summary.json", summary)

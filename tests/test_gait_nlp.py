@@ -139,3 +139,62 @@ def test_objective_weights_are_parameters_and_continuation_lowers_the_work(model
     work_first = nlp.objective_terms(first.w)["positive_work"]
     assert nlp.objective_terms(res.w)["positive_work"] <= work_first + 1e-6
     assert nlp.targets()[3:].tolist() == [0.05, 1.0, 0.0, 0.0, 0.0]
+
+
+def test_constant_energy_nlp_converges_with_exact_positive_energy(model):
+    """The constraint-function kind at the fast thesis speed, on a small mesh: converges; S1-S4
+    hold at every point; every epigraph slack equals the positive part of the power it bounds
+    (1e-6 W relative to the peak power), so the optimised objective is the exact input; the
+    input lies between the net energy gain (no dissipation can lower it) and the torque-squared
+    stage's input; the energy windows account for all of it."""
+    from gaitopt.optimize import initial_guess
+    from gaitopt.results import energy_input_windows
+    spec = parse_problem({"problem": {"kind": "constraint_functions", "name": "ce"},
+                          "design": {"speed": 1.4502, "knee_bias": 0.1, "lambda": -5.99},
+                          "nlp": {"intervals": 12, "period_min": 0.30, "period_max": 0.34,
+                                  "torque_max": 3000.0, "joint_speed_max": 40.0,
+                                  "friction": 2.0, "start_from_rest": True,
+                                  "periodic_velocity": False,
+                                  "objective": {"positive_energy": 1.0, "torque_squared": 0.01,
+                                                "energy_rate_squared": 0.001},
+                                  "ipopt": {"compile": "off", "jacobian_regularization": True},
+                                  "initial_guess": {"source": "design",
+                                                    "problem": "problems/thesis-case4.toml"}}},
+                         "ce.toml")
+    nlp, res = solve_problem(spec, model)
+    assert res.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert res.verification.passed, res.verification.failures
+    v = nlp.layout.unpack(res.w)
+    power = np.sum(v["tau"] * v["dq"], axis=1)
+    assert np.abs(v["slack"][:, 0] - np.maximum(power, 0)).max() < 1e-6 * np.abs(power).max()
+    g = res.gait
+    theta3 = g.q[:, 0] - g.q[:, 1] - g.q[:, 2]
+    assert np.abs(theta3).max() < 1e-8 and np.abs(g.q[:, 1] - 0.1).max() < 1e-8
+    xc3 = np.array(model.torso_com(g.q.T))[0]
+    assert np.abs(2 * xc3 - g.foot[:, 0]).max() < 1e-8
+    terms = nlp.objective_terms(res.w)
+    first = res.first_stage
+    assert terms["positive_energy"] < nlp.objective_terms(first.w)["positive_energy"] - 1.0
+    assert terms["positive_energy"] >= g.V[-1] - g.V[0] - 1e-6
+    win = energy_input_windows(g.info["t_fine"], g.info["tau_fine"], g.info["dq_fine"])
+    assert win["positive_input"] == pytest.approx(terms["positive_energy"], rel=2e-3)
+    assert win["in_listed_windows"] == pytest.approx(win["positive_input"], rel=2e-2)
+    for w in win["windows"]:
+        assert sum(w["joint_work"]) == pytest.approx(w["energy"], rel=1e-2, abs=1e-3)
+
+
+def test_energy_input_windows_of_a_known_power_profile():
+    """dV/dt = sin(2πt) on [0, 2]: 2/π in (two windows of 1/π), 2/π out."""
+    from gaitopt.results import energy_input_windows
+    t = np.linspace(0, 2, 4001)
+    tau = np.zeros((t.size, 5))
+    tau[:, 3] = np.sin(2 * np.pi * t)
+    win = energy_input_windows(t, tau, np.ones_like(tau))
+    assert win["positive_input"] == pytest.approx(2 / np.pi, rel=1e-6)
+    assert win["removed"] == pytest.approx(2 / np.pi, rel=1e-6)
+    assert len(win["windows"]) == 2
+    for w, start in zip(win["windows"], (0.0, 1.0)):
+        assert w["energy"] == pytest.approx(1 / np.pi, rel=1e-5)
+        assert w["t_start"] == pytest.approx(start, abs=1e-3)
+        assert w["t_end"] == pytest.approx(start + 0.5, abs=1e-3)
+        assert w["joint_work"][3] == pytest.approx(w["energy"], rel=1e-5)
