@@ -316,18 +316,31 @@ class GaitNLP:
         opts = {"ipopt": ipopt_opts, "print_time": False,
                 "iteration_callback": self._progress}
         self.compiled = False
-        self.solver = None
+        source = nlp
         if spec.ipopt.compile != "off" and codegen.find_compiler() is not None:
             key = ca.Function("gait_nlp_fg", [w, p], [J, nlp["g"]]).serialize()
             flags = ("-O1",) if spec.ipopt.compile == "optimized" else ("-O0",)
             lib = codegen.compile_nlp(lambda: ca.nlpsol("gait_nlp", "ipopt", nlp, opts),
                                       "gait_nlp", key, flags)
             if lib is not None:
-                self.solver = ca.nlpsol("gait_nlp", "ipopt", str(lib), opts)
-                self.compiled = True
-        if self.solver is None:
-            self.solver = ca.nlpsol("gait_nlp", "ipopt", nlp, opts)
+                source, self.compiled = str(lib), True
+        self.solver = ca.nlpsol("gait_nlp", "ipopt", source, opts)
+        self._solver_source, self._solver_opts = source, opts
+        self._warm_solver = None
         self.build_time_s = time.perf_counter() - t0
+
+    # Ipopt's warm start: start from the given multipliers as well as the primal point
+    # (measured on the 13-speed sweep: smaller mu_init and bound pushes make Ipopt's
+    # adaptive barrier update stall, 3-50x more iterations on some speeds)
+    WARM_START = {"warm_start_init_point": "yes"}
+
+    def _warm(self) -> ca.Function:
+        """The same NLP (same compiled library) with Ipopt's warm-start options."""
+        if self._warm_solver is None:
+            opts = dict(self._solver_opts)
+            opts["ipopt"] = {**opts["ipopt"], **self.WARM_START}
+            self._warm_solver = ca.nlpsol("gait_nlp_warm", "ipopt", self._solver_source, opts)
+        return self._warm_solver
 
     # ------------------------------------------------------------- guesses
     def initial_guess(self, step_length: float, period: float) -> np.ndarray:
@@ -395,12 +408,14 @@ class GaitNLP:
         w0 = self.with_slacks(w0)
         self._progress.report, self._progress.k = progress, 0
         args = dict(x0=w0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        solver = self.solver
         if lam_g0 is not None:
             args.update(lam_g0=lam_g0, lam_x0=lam_x0)
+            solver = self._warm()
         t0 = time.perf_counter()
-        sol = self.solver(**args)
+        sol = solver(**args)
         solve_time = time.perf_counter() - t0
-        st = self.solver.stats()
+        st = solver.stats()
         w = np.array(sol["x"]).ravel()
         worst = self.worst_violation(w, p)
         gait, ver = self._gait_and_verification(w)
