@@ -116,8 +116,8 @@ def compile_nlp(make_solver, name: str, key: str,
     """A compiled shared library of an ``nlpsol`` solver's functions (objective,
     constraints, their derivatives, the Lagrangian Hessian), cached by ``key`` (a
     serialisation of the NLP): on a hit nothing is built; on a miss ``make_solver()``
-    builds the in-process solver, its C is generated and compiled.  ``None`` without a
-    compiler or when compilation fails."""
+    builds the in-process solver, or the list of its named Functions, whose C is generated
+    and compiled.  ``None`` without a compiler or when compilation fails."""
     compiler = find_compiler()
     if compiler is None:
         return None
@@ -128,14 +128,18 @@ def compile_nlp(make_solver, name: str, key: str,
         return library
     solver = make_solver()
     with tempfile.TemporaryDirectory(dir=root) as tmp:
-        cwd = os.getcwd()
-        try:
-            os.chdir(tmp)                       # generate_dependencies writes to the cwd
-            solver.generate_dependencies(f"{name}.c")
-        finally:
-            os.chdir(cwd)
+        if isinstance(solver, ca.Function):
+            cwd = os.getcwd()
+            try:
+                os.chdir(tmp)                       # generate_dependencies writes to the cwd
+                solver.generate_dependencies(f"{name}.c")
+            finally:
+                os.chdir(cwd)
+            generated = Path(tmp) / f"{name}.c"
+        else:
+            generated, _ = generate_source(solver, name, Path(tmp), with_header=False)
         stored = root / f"{name}_{digest}.c"
-        os.replace(Path(tmp) / f"{name}.c", stored)
+        os.replace(generated, stored)
     try:
         _compile(stored, library, compiler, list(flags))
     except RuntimeError as exc:

@@ -32,13 +32,14 @@ import numpy as np
 from scipy.optimize import brentq, fsolve
 
 from . import codegen
-from .collocation import CollocationLayout
+from .collocation import NVAR, NEXTRA, CollocationLayout
 from .errors import SolverError
 from .gait import Gait, HeelStrike
 from .gaitfuncs import GaitDesign
 from .impact import impact_is_physical
 from .model import BipedModel
 from .nlp_spec import NLPSpec, OBJECTIVES
+from .pointwise import pointwise_derivatives, solver_functions
 
 log = logging.getLogger(__name__)
 
@@ -161,24 +162,29 @@ class GaitNLP:
         n_slack = int(self._slack_energy) + 5 * int(self._slack_joints)
         L = self.layout = CollocationLayout(spec.intervals, spec.scheme, spec.degree, n_slack)
         M, m = L.n_points, model
-        # Everything evaluated point by point is one SX Function, mapped over the mesh in
-        # MX: derivatives are then built per point (fast to construct, small C).
-        qs, dqs, ddqs, taus = (ca.SX.sym(n, 5) for n in ("q", "dq", "ddq", "tau"))
-        foot_s = m.swing_foot(qs)
-        grf_s = m.stance_force(qs, dqs, ddqs)
+        # Everything evaluated point by point is one SX Function of the point's variables
+        # z = (q, dq, ddq, tau); the rest of the NLP sees its results through the symbol Y
+        # (one column per point) and is cheap.  Derivatives are assembled from per-point
+        # derivatives (gaitopt.pointwise) or left to CasADi.
+        zs = ca.SX.sym("z", NVAR)
+        qs, dqs, ddqs, taus = zs[0:5], zs[5:10], zs[10:15], zs[15:20]
         xc3_s = m.torso_com(qs)[0]
-        point = ca.Function("gait_point", [qs, dqs, ddqs, taus], [
-            m.dynamics_residual(qs, dqs, ddqs, taus), foot_s, grf_s,
-            taus * dqs, ca.sumsqr(taus), xc3_s, ca.jtimes(xc3_s, qs, dqs)],
-            ["q", "dq", "ddq", "tau"],
-            ["dyn", "foot", "grf", "joint_power", "tau_sq", "xc3", "vc3"],
-            self._point_opts)
+        outputs = {"dyn": m.dynamics_residual(qs, dqs, ddqs, taus), "foot": m.swing_foot(qs),
+                   "grf": m.stance_force(qs, dqs, ddqs), "joint_power": taus * dqs,
+                   "tau_sq": ca.sumsqr(taus), "xc3": xc3_s, "vc3": ca.jtimes(xc3_s, qs, dqs)}
+        point = ca.Function("gait_point", [zs], [ca.vertcat(*outputs.values())], ["z"], ["y"],
+                            self._point_opts)
         w = ca.MX.sym("w", L.n_w)
         # parameters: step_length, speed, μ at the mesh points, then the objective weights
         p = ca.MX.sym("p", 3 + len(OBJECTIVES))
         V = L.unpack(w)
         T, Q, DQ, DDQ, TAU = V["T"], V["q"], V["dq"], V["ddq"], V["tau"]
-        dyn, foot, grf, joint_power, tau_sq, xc3, vc3 = point.map(M, "serial")(Q, DQ, DDQ, TAU)
+        Y = ca.MX.sym("Y", point.size1_out(0), M)
+        rows, r0 = {}, 0
+        for name, e in outputs.items():
+            rows[name] = Y[r0:r0 + e.numel(), :]
+            r0 += e.numel()
+        dyn, foot, grf, joint_power, tau_sq, xc3, vc3 = rows.values()
         power = ca.sum1(joint_power)
         self._groups: list[tuple[str, int, int]] = []
         g, lbg, ubg = [], [], []
@@ -274,7 +280,14 @@ class GaitNLP:
         # reported: the exact positive parts, evaluated from the profile itself
         exact = dict(terms, positive_work=pos_work_exact, cost_of_transport=pos_work_exact / mgL,
                      positive_energy=integral(ca.fmax(power, 0)))
-        self._terms = ca.Function("objective_terms", [w, p], [ca.vertcat(*exact.values())],
+        point_offset = 1 + NEXTRA
+        Y_of_w = point.map(M, "serial")(ca.reshape(w[point_offset:point_offset + NVAR * M],
+                                                   NVAR, M))
+        def of_w(*exprs):
+            """The expressions of (w, p, Y) as expressions of (w, p)."""
+            out = ca.Function("outer", [w, p, Y], list(exprs))(w, p, Y_of_w)
+            return out if len(exprs) > 1 else (out[0] if isinstance(out, (list, tuple)) else out)
+        self._terms = ca.Function("objective_terms", [w, p], [of_w(ca.vertcat(*exact.values()))],
                                   ["w", "p"], ["terms"])
         self.term_names = tuple(exact)
 
@@ -299,7 +312,8 @@ class GaitNLP:
                      np.full((M, n_slack), np.inf))
         self.lbx, self.ubx = lbx, ubx
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
-        self._g_fun = ca.Function("nlp_constraints", [w, p], [ca.vertcat(*g)], ["w", "p"], ["g"])
+        G = ca.vertcat(*g)
+        self._g_fun = ca.Function("nlp_constraints", [w, p], [of_w(G)], ["w", "p"], ["g"])
 
         ipopt_opts = {"max_iter": spec.ipopt.max_iter, "tol": spec.ipopt.tol,
                       "constr_viol_tol": spec.ipopt.constr_viol_tol,
@@ -311,19 +325,28 @@ class GaitNLP:
                       # regularise the constraint Jacobian at every iteration, not only after
                       # Ipopt has detected it to be rank deficient
                       "perturb_always_cd": "yes" if spec.ipopt.jacobian_regularization else "no"}
-        nlp = {"x": w, "p": p, "f": J, "g": ca.vertcat(*g)}
+        J_w, G_w = of_w(J, G)
+        nlp = {"x": w, "p": p, "f": J_w, "g": G_w}
         self._progress = _IterationProgress(L.n_w, int(nlp["g"].numel()), 3 + len(OBJECTIVES))
         opts = {"ipopt": ipopt_opts, "print_time": False,
                 "iteration_callback": self._progress}
+        build_opts, derivs = dict(opts), None
+        if spec.ipopt.derivatives == "pointwise":
+            derivs = pointwise_derivatives(point, w, p, Y, J, G, point_offset)
+            build_opts.update(derivs)
         self.compiled = False
         source = nlp
         if spec.ipopt.compile != "off" and codegen.find_compiler() is not None:
-            key = ca.Function("gait_nlp_fg", [w, p], [J, nlp["g"]]).serialize()
+            key = (ca.Function("gait_nlp_fg", [w, p], [J_w, G_w]).serialize()
+                   + f"|derivatives={spec.ipopt.derivatives}")
             flags = ("-O1",) if spec.ipopt.compile == "optimized" else ("-O0",)
-            lib = codegen.compile_nlp(lambda: ca.nlpsol("gait_nlp", "ipopt", nlp, opts),
-                                      "gait_nlp", key, flags)
+            make = ((lambda: solver_functions(derivs, w, p, J_w, G_w)) if derivs else
+                    (lambda: ca.nlpsol("gait_nlp", "ipopt", nlp, build_opts)))
+            lib = codegen.compile_nlp(make, "gait_nlp", key, flags)
             if lib is not None:
                 source, self.compiled = str(lib), True
+        if not self.compiled:
+            opts = build_opts
         self.solver = ca.nlpsol("gait_nlp", "ipopt", source, opts)
         self._solver_source, self._solver_opts = source, opts
         self._warm_solver = None

@@ -43,6 +43,7 @@ class IpoptSpec:
     compile: str = "fast"       # "off" | "fast" (C at -O0) | "optimized" (C at -O1)
     mu_strategy: str = "adaptive"   # Ipopt's barrier update: "adaptive" | "monotone"
     jacobian_regularization: bool = False   # Ipopt's perturb_always_cd
+    derivatives: str = "pointwise"  # "pointwise" (gaitopt.pointwise) | "automatic" (CasADi)
 
 
 @dataclass(frozen=True)
@@ -159,7 +160,7 @@ def parse_nlp_section(data, kind: str) -> NLPSpec:
         raise SpecError("source \"file\" needs file = \"gait.npz\"", key="nlp.initial_guess.file")
     ip = t.sub("ipopt", ("max_iter", "tol", "constr_viol_tol", "acceptable_tol",
                          "acceptable_constr_viol_tol", "linear_solver", "compile",
-                         "mu_strategy", "jacobian_regularization"))
+                         "mu_strategy", "jacobian_regularization", "derivatives"))
     ipopt = IpoptSpec(max_iter=ip.integer("max_iter", 1000, minimum=1),
                       tol=ip.number("tol", 1e-8, positive=True),
                       constr_viol_tol=ip.number("constr_viol_tol", 1e-9, positive=True),
@@ -170,7 +171,9 @@ def parse_nlp_section(data, kind: str) -> NLPSpec:
                       compile=ip.string("compile", "fast", choices=("off", "fast", "optimized")),
                       mu_strategy=ip.string("mu_strategy", "adaptive",
                                             choices=("adaptive", "monotone")),
-                      jacobian_regularization=ip.boolean("jacobian_regularization", False))
+                      jacobian_regularization=ip.boolean("jacobian_regularization", False),
+                      derivatives=ip.string("derivatives", "pointwise",
+                                            choices=("pointwise", "automatic")))
     spec = NLPSpec(
         intervals=t.integer("intervals", 40, minimum=2),
         scheme=t.string("scheme", "hermite_simpson", choices=SCHEMES),

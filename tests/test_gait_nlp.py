@@ -198,3 +198,38 @@ def test_energy_input_windows_of_a_known_power_profile():
         assert w["t_start"] == pytest.approx(start, abs=1e-3)
         assert w["t_end"] == pytest.approx(start + 0.5, abs=1e-3)
         assert w["joint_work"][3] == pytest.approx(w["energy"], rel=1e-5)
+
+
+@pytest.mark.parametrize("objective", [{"torque_squared": 1.0},
+                                       {"positive_energy": 1.0, "energy_rate_squared": 0.1,
+                                        "positive_work": 0.5}])
+def test_pointwise_derivatives_equal_casadis(model, rng, objective):
+    """The derivatives assembled from per-point SX derivatives (gaitopt.pointwise) equal
+    CasADi's own derivatives of the same NLP at a random point with random multipliers:
+    objective gradient, constraint Jacobian (values and sparsity) and the upper triangle
+    of the Lagrangian Hessian, to 1e-9 relative to the largest entry."""
+    from gaitopt.gait_nlp import GaitNLP
+    spec = parse_problem({**SMALL, "nlp": {**SMALL["nlp"], "intervals": 4,
+                                           "objective": objective}}, "d.toml")
+    nlps = {}
+    for mode in ("pointwise", "automatic"):
+        s = parse_problem({**SMALL, "nlp": {**SMALL["nlp"], "intervals": 4,
+                                            "objective": objective,
+                                            "ipopt": {"compile": "off", "derivatives": mode}}},
+                          "d.toml")
+        nlps[mode] = GaitNLP(model, s.nlp, s.kind)
+    a, b = nlps["pointwise"], nlps["automatic"]
+    w = a.initial_guess(0.3, 0.6) + 0.05 * rng.normal(size=a.layout.n_w)
+    p = a.targets()
+    lam_g = rng.normal(size=a.lbg.size)
+    for name, args in (("nlp_grad_f", (w, p)), ("nlp_jac_g", (w, p)),
+                       ("nlp_hess_l", (w, p, 0.7, lam_g))):
+        fa, fb = a.solver.get_function(name), b.solver.get_function(name)
+        outa, outb = fa(*args), fb(*args)
+        outa = outa if isinstance(outa, (list, tuple)) else [outa]
+        outb = outb if isinstance(outb, (list, tuple)) else [outb]
+        for xa, xb in zip(outa, outb):
+            xa, xb = np.array(ca.DM(xa)), np.array(ca.DM(xb))
+            scale = max(np.abs(xb).max(), 1.0)
+            assert np.abs(xa - xb).max() <= 1e-9 * scale, name
+    assert spec.nlp.ipopt.derivatives == "pointwise"
