@@ -2,7 +2,8 @@
 
 Measured in one run on this machine: model build; one evaluation of D, h, G together
 (generated C vs the in-process CasADi VM); one designed step (IDAS); walk-0.4m build and
-solve (compiled NLP vs in-process); ten steps of sliding-mode walking (compiled closed loop
+solve (compiled NLP vs in-process, and vs the same problem written plainly with
+casadi.Opti, as MX and expanded to SX); ten steps of sliding-mode walking (compiled closed loop
 vs a NumPy + scipy.integrate.solve_ivp loop); one controller evaluation in generated C;
 a 13-speed sweep against one cold solve.
 """
@@ -71,6 +72,52 @@ def _solve_ivp_loop(model, law, reference_gait, spec, steps: int) -> tuple[float
     return time.perf_counter() - wall0, t, done
 
 
+def _plain_opti(model, guess: dict, step_length: float, N: int, expand: bool):
+    """walk-0.4m written plainly with casadi.Opti, for reference: Hermite-Simpson
+    (separated) on N intervals, explicit dynamics from ``forward_dynamics``, periodicity
+    through ``transition``, step length, foot above ground, knees, torque, joint-speed and
+    period bounds, ∫|τ|² dt; started from the same guess.  Returns a function that solves it
+    and gives (wall time [s], iterations, Ipopt status)."""
+    M = 2 * N + 1
+    opti = ca.Opti()
+    X, U, T = opti.variable(10, M), opti.variable(5, M), opti.variable()
+    h = T / N
+    F = [ca.vertcat(X[5:, i], model.forward_dynamics(X[:5, i], X[5:, i], U[:, i]))
+         for i in range(M)]
+    J = 0
+    for k in range(N):
+        a, m, b = 2 * k, 2 * k + 1, 2 * k + 2
+        opti.subject_to(X[:, b] == X[:, a] + h / 6 * (F[a] + 4 * F[m] + F[b]))
+        opti.subject_to(X[:, m] == (X[:, a] + X[:, b]) / 2 + h / 8 * (F[a] - F[b]))
+        J += h / 6 * (ca.sumsqr(U[:, a]) + 4 * ca.sumsqr(U[:, m]) + ca.sumsqr(U[:, b]))
+    q_plus, dq_plus = model.transition(X[:5, -1], X[5:, -1])
+    opti.subject_to(X[:5, 0] == q_plus)
+    opti.subject_to(X[5:, 0] == dq_plus)
+    foot = model.swing_foot(X[:5, :])
+    opti.subject_to(foot[0, -1] == step_length)
+    opti.subject_to(foot[1, -1] == 0)
+    opti.subject_to(foot[1, 1:-1] >= 0)
+    opti.subject_to(opti.bounded(0, X[[1, 4], :], np.pi))
+    opti.subject_to(opti.bounded(-10, X[5:, :], 10))
+    opti.subject_to(opti.bounded(-100, U, 100))
+    opti.subject_to(opti.bounded(0.2, T, 1.2))
+    opti.minimize(J)
+    opti.set_initial(X, np.vstack([guess["q"].T, guess["dq"].T]))
+    opti.set_initial(U, guess["tau"].T)
+    opti.set_initial(T, guess["T"])
+    opti.solver("ipopt", {"print_time": False, "expand": expand},
+                {"print_level": 0, "sb": "yes"})
+
+    def solve():
+        t0 = time.perf_counter()
+        try:
+            st = opti.solve().stats()
+        except RuntimeError:
+            st = opti.stats()
+        return time.perf_counter() - t0, st["iter_count"], st["return_status"]
+    return solve
+
+
 def run_bench(progress: Callable[[str], None] | None = None) -> dict:
     from .control import Uncertainty, control_law, load_controller
     from .design import design_gait
@@ -125,7 +172,16 @@ def run_bench(progress: Callable[[str], None] | None = None) -> dict:
     row("walk-0.4m build (compiled NLP, cache warm)" if nlp.compiled else "walk-0.4m build",
         build, "s")
     row(f"walk-0.4m solve ({res.iterations} Ipopt iterations, compiled: {nlp.compiled})",
-        solve, "s", solve_ip, "in-process MX functions")
+        solve, "s", solve_ip, "same NLP, in-process functions")
+    say("walk-0.4m as a plain casadi.Opti problem")
+    guess = nlp.layout.unpack(w0)
+    for expand in (False, True):
+        plain = _plain_opti(model, guess, spec.nlp.step_length, spec.nlp.intervals, expand)
+        plain()                                     # the first solve also builds (expands)
+        t_plain, it_plain, st_plain = plain()
+        row(f"walk-0.4m solve, gaitopt vs plain Opti{' (expand)' if expand else ''} "
+            f"({it_plain} it, {st_plain})", solve, "s", t_plain,
+            f"plain Opti{', expand' if expand else ''}")
 
     say("ten steps of SMC walking")
     smc = load_controller(C / "smc-robust.toml")

@@ -330,23 +330,22 @@ class GaitNLP:
         self._progress = _IterationProgress(L.n_w, int(nlp["g"].numel()), 3 + len(OBJECTIVES))
         opts = {"ipopt": ipopt_opts, "print_time": False,
                 "iteration_callback": self._progress}
-        build_opts, derivs = dict(opts), None
-        if spec.ipopt.derivatives == "pointwise":
-            derivs = pointwise_derivatives(point, w, p, Y, J, G, point_offset)
-            build_opts.update(derivs)
+        pointwise = spec.ipopt.derivatives == "pointwise"
+        derivs = lambda: pointwise_derivatives(point, w, p, Y, J, G, point_offset)
         self.compiled = False
         source = nlp
         if spec.ipopt.compile != "off" and codegen.find_compiler() is not None:
             key = (ca.Function("gait_nlp_fg", [w, p], [J_w, G_w]).serialize()
                    + f"|derivatives={spec.ipopt.derivatives}")
             flags = ("-O1",) if spec.ipopt.compile == "optimized" else ("-O0",)
-            make = ((lambda: solver_functions(derivs, w, p, J_w, G_w)) if derivs else
-                    (lambda: ca.nlpsol("gait_nlp", "ipopt", nlp, build_opts)))
+            # (the derivatives are built only when the library is not cached)
+            make = ((lambda: solver_functions(derivs(), w, p, J_w, G_w)) if pointwise else
+                    (lambda: ca.nlpsol("gait_nlp", "ipopt", nlp, opts)))
             lib = codegen.compile_nlp(make, "gait_nlp", key, flags)
             if lib is not None:
                 source, self.compiled = str(lib), True
-        if not self.compiled:
-            opts = build_opts
+        if not self.compiled and pointwise:
+            opts = {**opts, **derivs()}
         self.solver = ca.nlpsol("gait_nlp", "ipopt", source, opts)
         self._solver_source, self._solver_opts = source, opts
         self._warm_solver = None
