@@ -233,3 +233,18 @@ def test_pointwise_derivatives_equal_casadis(model, rng, objective):
             scale = max(np.abs(xb).max(), 1.0)
             assert np.abs(xa - xb).max() <= 1e-9 * scale, name
     assert spec.nlp.ipopt.derivatives == "pointwise"
+
+
+@pytest.mark.slow
+def test_benchmark_walk_04m_is_periodic_and_never_hyperextends(model):
+    """The full benchmark problem (N = 40, as shipped): periodic through impact + relabel to
+    1e-8, knees >= 0 at the points and >= -1e-5 rad between them (fine grid), 0.4 m steps,
+    verified.  Run with ``python -m pytest -m slow``."""
+    from gaitopt.spec import load_problem
+    spec = load_problem("problems/walk-0.4m.toml")
+    nlp, res = solve_problem(spec, model)
+    assert res.ipopt_status == "Solve_Succeeded" and res.success
+    assert res.verification.periodicity_error < 1e-8
+    assert res.gait.q[:, [1, 4]].min() >= -1e-9
+    assert res.verification.knee_min >= -1e-5
+    assert res.gait.step_length == pytest.approx(0.4, abs=1e-8)
