@@ -147,6 +147,29 @@ def run_reproduce(out: Path, quick: bool = False,
                     f"last {1 - win['windows'][-1]['t_end'] / ce['step_period']:.0%} of the "
                     f"step the swing leg is carried over by gravity and momentum alone."
                     if res.success and win["windows"] else ""))
+        # like for like: the same NLP with the step lasting as long as the designed one
+        T_dae = fast["step_period"]
+        spec_T = load_problem(P / "constant-energy-case4.toml", nlp_over + [
+            f"nlp.period_min={T_dae - 1e-4}", f"nlp.period_max={T_dae + 1e-4}"])
+        nlp_T, res_T = solve_problem(spec_T)
+        if res_T.success:
+            e_T = nlp_T.objective_terms(res_T.w)["positive_energy"]
+            summary["constant_energy"]["at_design_period"] = {
+                "step_period": res_T.gait.step_period, "positive_energy_input": e_T}
+            rep.para(f"The least input grows with the step's duration (the torso, started "
+                     f"from rest, is faster at the end of a longer step). With T fixed at "
+                     f"the designed step's {T_dae:.3f} s the same NLP needs {e_T:.2f} J, "
+                     f"against the DAE policy's {fast['energy_input']:.2f} J "
+                     f"({e_T - fast['energy_input']:+.2f} J, "
+                     f"{e_T / fast['energy_input'] - 1:+.1%}) for a step whose posture repeats "
+                     f"only to {fast['repeatability_error']:.3f} rad, where the NLP's repeats "
+                     f"exactly: at equal duration the thesis-style design puts in about the "
+                     f"least energy its constraints allow; the energy is saved by shorter "
+                     f"steps, not by a different profile.")
+        else:
+            summary["constant_energy"]["at_design_period"] = {"status": res_T.ipopt_status}
+            rep.para(f"With T fixed at the designed step's {T_dae:.3f} s the NLP did not "
+                     f"converge (Ipopt {res_T.ipopt_status}).")
         rep.figure("constant_energy/power.png", "Where the energy goes in: dV/dt of the "
                    "reported S1-S4 profile")
         rep.figure("constant_energy/energy.png", "Energy profile of the reported S1-S4 profile")
