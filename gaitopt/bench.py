@@ -217,6 +217,7 @@ def run_bench(progress: Callable[[str], None] | None = None) -> dict:
     solved = sum(r.success for r in results)
     row(f"13-speed sweep ({solved}/13 verified), total", total, "s", 5 * cold,
         "5x one cold solve")
+    row("13-speed sweep in cold solves (target < 5)", total / cold, "x")
     return {"rows": rows}
 
 
