@@ -111,13 +111,13 @@ def compile_functions(functions: Iterable[ca.Function], name: str, *,
     return {f.name(): ca.external(f.name(), str(library)) for f in functions}
 
 
-def compile_nlp(make_solver, name: str, key: str,
+def compile_nlp(make_functions, name: str, key: str,
                 flags: tuple[str, ...] = ("-O1",)) -> Path | None:
-    """A compiled shared library of an ``nlpsol`` solver's functions (objective,
-    constraints, their derivatives, the Lagrangian Hessian), cached by ``key`` (a
-    serialisation of the NLP): on a hit nothing is built; on a miss ``make_solver()``
-    builds the in-process solver, or the list of its named Functions, whose C is generated
-    and compiled.  ``None`` without a compiler or when compilation fails."""
+    """A compiled shared library of the Functions an ``nlpsol`` solver loads (objective,
+    constraints, their derivatives, the Lagrangian Hessian, by the names it looks for),
+    cached by ``key`` (a serialisation of the NLP): on a hit nothing is built; on a miss
+    ``make_functions()`` builds them and their C is generated and compiled.  ``None``
+    without a compiler or when compilation fails."""
     compiler = find_compiler()
     if compiler is None:
         return None
@@ -126,18 +126,9 @@ def compile_nlp(make_solver, name: str, key: str,
     library = root / f"{name}_{digest}.so"
     if library.exists():
         return library
-    solver = make_solver()
+    functions = make_functions()
     with tempfile.TemporaryDirectory(dir=root) as tmp:
-        if isinstance(solver, ca.Function):
-            cwd = os.getcwd()
-            try:
-                os.chdir(tmp)                       # generate_dependencies writes to the cwd
-                solver.generate_dependencies(f"{name}.c")
-            finally:
-                os.chdir(cwd)
-            generated = Path(tmp) / f"{name}.c"
-        else:
-            generated, _ = generate_source(solver, name, Path(tmp), with_header=False)
+        generated, _ = generate_source(functions, name, Path(tmp), with_header=False)
         stored = root / f"{name}_{digest}.c"
         os.replace(generated, stored)
     try:

@@ -334,14 +334,15 @@ class GaitNLP:
         derivs = lambda: pointwise_derivatives(point, w, p, Y, J, G, point_offset)
         self.compiled = False
         source = nlp
-        if spec.ipopt.compile != "off" and codegen.find_compiler() is not None:
+        # CasADi's own derivatives of this NLP generate about 20 MB of C that takes minutes
+        # to compile: "automatic" runs in process, as the reference for "pointwise"
+        if pointwise and spec.ipopt.compile != "off" and codegen.find_compiler() is not None:
             key = (ca.Function("gait_nlp_fg", [w, p], [J_w, G_w]).serialize()
                    + f"|derivatives={spec.ipopt.derivatives}")
             flags = ("-O1",) if spec.ipopt.compile == "optimized" else ("-O0",)
             # (the derivatives are built only when the library is not cached)
-            make = ((lambda: solver_functions(derivs(), w, p, J_w, G_w)) if pointwise else
-                    (lambda: ca.nlpsol("gait_nlp", "ipopt", nlp, opts)))
-            lib = codegen.compile_nlp(make, "gait_nlp", key, flags)
+            lib = codegen.compile_nlp(lambda: solver_functions(derivs(), w, p, J_w, G_w),
+                                      "gait_nlp", key, flags)
             if lib is not None:
                 source, self.compiled = str(lib), True
         if not self.compiled and pointwise:
