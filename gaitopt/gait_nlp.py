@@ -178,7 +178,7 @@ class GaitNLP:
         # parameters: step_length, speed, μ at the mesh points, then the objective weights
         p = ca.MX.sym("p", 3 + len(OBJECTIVES))
         V = L.unpack(w)
-        T, Q, DQ, DDQ, TAU = V["T"], V["q"], V["dq"], V["ddq"], V["tau"]
+        T, Q, DQ, DDQ = V["T"], V["q"], V["dq"], V["ddq"]
         Y = ca.MX.sym("Y", point.size1_out(0), M)
         rows, r0 = {}, 0
         for name, e in outputs.items():

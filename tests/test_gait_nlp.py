@@ -147,7 +147,6 @@ def test_constant_energy_nlp_converges_with_exact_positive_energy(model):
     (1e-6 W relative to the peak power), so the optimised objective is the exact input; the
     input lies between the net energy gain (no dissipation can lower it) and the torque-squared
     stage's input; the energy windows account for all of it."""
-    from gaitopt.optimize import initial_guess
     from gaitopt.results import energy_input_windows
     spec = parse_problem({"problem": {"kind": "constraint_functions", "name": "ce"},
                           "design": {"speed": 1.4502, "knee_bias": 0.1, "lambda": -5.99},
