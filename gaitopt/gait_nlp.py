@@ -17,8 +17,12 @@ dynamics D(q) ddq + h + G = tau at every mesh point, T free):
     asked) and the swing knee never hyperextends; the objective makes the mechanical
     energy as constant as possible (∫(dV/dt)² dt or the positive energy input).
 
-Targets (step length, speed) are NLP parameters, so one built solver serves a whole
-sweep with warm starts.
+Targets (step length, speed) and the objective weights are NLP parameters, so one built
+solver serves a whole sweep with warm starts and every stage of a continuation.  Positive
+parts (positive work, positive energy input) are exact, through epigraph slacks in the
+layout.  Everything evaluated point by point is one SX Function; the NLP's Jacobian and
+Hessian are assembled from its per-point derivatives (:mod:`gaitopt.pointwise`) and
+compiled once, cached by a hash of the NLP.
 """
 from __future__ import annotations
 
