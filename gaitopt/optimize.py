@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import logging
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -80,6 +80,20 @@ def solve_problem(spec: ProblemSpec, model: BipedModel | None = None,
             object.__setattr__(res, "first_stage", first)      # a feasible profile to report
             return nlp, res
     return nlp, nlp.solve(w0, progress=progress)
+
+
+def continuation(nlp: GaitNLP, start: NLPResult,
+                 weight_sets: Sequence[dict[str, float]]) -> list[NLPResult]:
+    """Re-solve the built NLP for each set of objective weights in turn, each warm-started
+    (primal and dual) from the last converged solution, the first from ``start``.  Used to
+    follow a regularised optimum as the regularising weight shrinks."""
+    results, w, lam = [], start.w, start._lam
+    for weights in weight_sets:
+        res = nlp.solve(w, lam_g0=lam[0], lam_x0=lam[1], weights=weights)
+        results.append(res)
+        if res.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+            w, lam = res.w, res._lam
+    return results
 
 
 def sweep(spec: ProblemSpec, model: BipedModel | None = None,

@@ -40,7 +40,7 @@ def run_reproduce(out: Path, quick: bool = False,
     from .simulate import SimulationSettings
     from .workflows import (run_compare, run_energy_comparison, run_simulation, run_sweep,
                             write_nlp_results)
-    from .optimize import solve_problem
+    from .optimize import continuation, solve_problem
     say = progress or (lambda m: None)
     out = Path(out)
     t_start = time.perf_counter()
@@ -147,6 +147,28 @@ def run_reproduce(out: Path, quick: bool = False,
                     f"last {1 - win['windows'][-1]['t_end'] / ce['step_period']:.0%} of the "
                     f"step the swing leg is carried over by gravity and momentum alone."
                     if res.success and win["windows"] else ""))
+        if res.success:
+            # the regularised optimum as the torque-squared weight shrinks
+            reg_w = dict(spec.nlp.objective)
+            path = [(reg_w.get("torque_squared", 0.0), res)]
+            eps_list = [reg_w.get("torque_squared", 0.0) * f for f in (0.3, 0.03)]
+            for eps, r in zip(eps_list, continuation(nlp, res, [
+                    {**reg_w, "torque_squared": e} for e in eps_list])):
+                path.append((eps, r))
+            rows_path = [[f"{e:g}", r.ipopt_status, r.iterations,
+                          f"{nlp.objective_terms(r.w)['positive_energy']:.3f}",
+                          "yes" if r.verification.passed else "no"] for e, r in path]
+            summary["constant_energy"]["regularisation_path"] = [
+                {"torque_squared": e, "ipopt_status": r.ipopt_status,
+                 "positive_energy_input": nlp.objective_terms(r.w)["positive_energy"],
+                 "verified": r.verification.passed} for e, r in path]
+            rep.para("Regularisation path: the same NLP re-solved, warm-started, as the "
+                     "torque-squared weight shrinks. Smaller weights lower the input a little "
+                     "and converge less reliably; the answer is the first row, an upper "
+                     "bound, with the converged rows below showing how far the infimum lies "
+                     "under it (a row Ipopt did not converge is not an answer).")
+            rep.table(["torque_squared weight", "Ipopt", "iterations",
+                       "positive input [J]", "verified"], rows_path)
         # like for like: the same NLP with the step lasting as long as the designed one
         T_dae = fast["step_period"]
         spec_T = load_problem(P / "constant-energy-case4.toml", nlp_over + [
