@@ -43,7 +43,7 @@ from .gaitfuncs import GaitDesign
 from .impact import impact_is_physical
 from .model import BipedModel
 from .nlp_spec import NLPSpec, OBJECTIVES
-from .pointwise import pointwise_derivatives, solver_functions
+from .pointwise import point_functions, pointwise_derivatives, solver_functions
 
 log = logging.getLogger(__name__)
 
@@ -178,6 +178,18 @@ class GaitNLP:
                    "tau_sq": ca.sumsqr(taus), "xc3": xc3_s, "vc3": ca.jtimes(xc3_s, qs, dqs)}
         point = ca.Function("gait_point", [zs], [ca.vertcat(*outputs.values())], ["z"], ["y"],
                             self._point_opts)
+        pointwise = spec.ipopt.derivatives == "pointwise"
+        compiler = codegen.find_compiler() is not None
+        point_fns = point_functions(point)
+        self.compiled = False
+        if pointwise and spec.ipopt.compile == "fast" and compiler:
+            # the point functions, compiled at -O2 (seconds, once per model: they do not
+            # depend on the mesh) for the derivatives, which are most of the work; the thin
+            # outer layer, f and g run in process (nlpsol differentiates f and g itself once
+            # per solve, for the parameters' multipliers, which a compiled Function cannot do)
+            lib = codegen.compile_functions(point_fns, "gait_point", flags=("-O2",))
+            point_fns = [lib[f.name()] for f in point_fns]
+            self.compiled = point_fns[0].class_name() != point.class_name()
         w = ca.MX.sym("w", L.n_w)
         # parameters: step_length, speed, μ at the mesh points, then the objective weights
         p = ca.MX.sym("p", 3 + len(OBJECTIVES))
@@ -334,22 +346,20 @@ class GaitNLP:
         self._progress = _IterationProgress(L.n_w, int(nlp["g"].numel()), 3 + len(OBJECTIVES))
         opts = {"ipopt": ipopt_opts, "print_time": False,
                 "iteration_callback": self._progress}
-        pointwise = spec.ipopt.derivatives == "pointwise"
-        derivs = lambda: pointwise_derivatives(point, w, p, Y, J, G, point_offset)
-        self.compiled = False
+        derivs = lambda: pointwise_derivatives(point_fns, w, p, Y, J, G, point_offset)
         source = nlp
-        # CasADi's own derivatives of this NLP generate about 20 MB of C that takes minutes
-        # to compile: "automatic" runs in process, as the reference for "pointwise"
-        if pointwise and spec.ipopt.compile != "off" and codegen.find_compiler() is not None:
+        # "optimized": the whole NLP (outer layer included) as one library at -O1, cached by
+        # a hash of the NLP; a minute to compile, about 15% faster to solve.  CasADi's own
+        # derivatives ("automatic") would be 20 MB of C: they run in process.
+        if pointwise and spec.ipopt.compile == "optimized" and compiler:
             key = (ca.Function("gait_nlp_fg", [w, p], [J_w, G_w]).serialize()
                    + f"|derivatives={spec.ipopt.derivatives}")
-            flags = ("-O1",) if spec.ipopt.compile == "optimized" else ("-O0",)
             # (the derivatives are built only when the library is not cached)
             lib = codegen.compile_nlp(lambda: solver_functions(derivs(), w, p, J_w, G_w),
-                                      "gait_nlp", key, flags)
+                                      "gait_nlp", key, ("-O1",))
             if lib is not None:
                 source, self.compiled = str(lib), True
-        if not self.compiled and pointwise:
+        if source is nlp and pointwise:
             opts = {**opts, **derivs()}
         self.solver = ca.nlpsol("gait_nlp", "ipopt", source, opts)
         self._solver_source, self._solver_opts = source, opts

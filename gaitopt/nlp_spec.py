@@ -40,7 +40,7 @@ class IpoptSpec:
     acceptable_tol: float = 1e-6
     acceptable_constr_viol_tol: float = 1e-2
     linear_solver: str = "mumps"
-    compile: str = "fast"       # "off" | "fast" (C at -O0) | "optimized" (C at -O1)
+    compile: str = "fast"   # "off" | "fast" (point functions at -O2) | "optimized" (NLP at -O1)
     mu_strategy: str = "adaptive"   # Ipopt's barrier update: "adaptive" | "monotone"
     jacobian_regularization: bool = False   # Ipopt's perturb_always_cd
     derivatives: str = "pointwise"  # "pointwise" (gaitopt.pointwise) | "automatic" (CasADi)

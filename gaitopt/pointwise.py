@@ -19,25 +19,34 @@ from __future__ import annotations
 import casadi as ca
 
 
-def pointwise_derivatives(point: ca.Function, w: ca.MX, p: ca.MX, Y: ca.MX, f: ca.MX,
-                          g: ca.MX, offset: int) -> dict[str, ca.Function]:
+def point_functions(point: ca.Function) -> list[ca.Function]:
+    """[φ, ∂φ/∂z, (z, μ) -> triu ∇²_z(μᵀφ)] for an SX Function z -> y = φ(z): everything the
+    NLP evaluates point by point.  They do not depend on the mesh, so one compiled copy
+    serves every problem with the same model."""
+    z = ca.SX.sym("z", point.size1_in(0))
+    y = point(z)
+    mu = ca.SX.sym("mu", point.size1_out(0))
+    return [point,
+            ca.Function(f"{point.name()}_jacobian", [z], [ca.jacobian(y, z)], {"cse": True}),
+            ca.Function(f"{point.name()}_hessian", [z, mu],
+                        [ca.triu(ca.hessian(ca.dot(mu, y), z)[0])], {"cse": True})]
+
+
+def pointwise_derivatives(point_fns: list[ca.Function], w: ca.MX, p: ca.MX, Y: ca.MX,
+                          f: ca.MX, g: ca.MX, offset: int) -> dict[str, ca.Function]:
     """``grad_f``, ``jac_g`` and ``hess_lag`` Functions in the signatures ``nlpsol`` expects.
 
     Args:
-        point: SX Function z (nz) -> y (ny), evaluated at every point.
+        point_fns: :func:`point_functions` of the point Function z (nz) -> y (ny), in
+            process or compiled.
         w, p: the NLP's decision and parameter symbols (MX).
         Y: MX symbol (ny x M) standing for the point results in ``f`` and ``g``.
         f, g: objective and constraints as MX expressions of (w, p, Y).
         offset: index in w of the first point's z; the points' z follow contiguously.
     """
+    point, jac_point, hess_point = point_fns
     nz, ny, M = point.size1_in(0), point.size1_out(0), Y.size2()
     n_w = w.numel()
-    z = ca.SX.sym("z", nz)
-    y = point(z)
-    jac_point = ca.Function("point_jacobian", [z], [ca.jacobian(y, z)], {"cse": True})
-    mu_s = ca.SX.sym("mu", ny)
-    hess_point = ca.Function("point_hessian", [z, mu_s],
-                             [ca.triu(ca.hessian(ca.dot(mu_s, y), z)[0])], {"cse": True})
 
     Z = ca.reshape(w[offset:offset + nz * M], nz, M)
     Yv = ca.vec(Y)

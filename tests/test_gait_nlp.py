@@ -205,19 +205,26 @@ def test_energy_input_windows_of_a_known_power_profile():
 def test_pointwise_derivatives_equal_casadis(model, rng, objective):
     """The derivatives assembled from per-point SX derivatives (gaitopt.pointwise) equal
     CasADi's own derivatives of the same NLP at a random point with random multipliers:
-    objective gradient, constraint Jacobian (values and sparsity) and the upper triangle
-    of the Lagrangian Hessian, to 1e-9 relative to the largest entry."""
+    objective gradient, constraint Jacobian and the upper triangle of the Lagrangian
+    Hessian, to 1e-9 relative to the largest entry; in process and with the point
+    functions compiled."""
     from gaitopt.gait_nlp import GaitNLP
     spec = parse_problem({**SMALL, "nlp": {**SMALL["nlp"], "intervals": 4,
                                            "objective": objective}}, "d.toml")
     nlps = {}
-    for mode in ("pointwise", "automatic"):
+    for mode, compile_ in (("pointwise", "fast"), ("pointwise", "off"), ("automatic", "off")):
         s = parse_problem({**SMALL, "nlp": {**SMALL["nlp"], "intervals": 4,
                                             "objective": objective,
-                                            "ipopt": {"compile": "off", "derivatives": mode}}},
-                          "d.toml")
-        nlps[mode] = GaitNLP(model, s.nlp, s.kind)
-    a, b = nlps["pointwise"], nlps["automatic"]
+                                            "ipopt": {"compile": compile_,
+                                                      "derivatives": mode}}}, "d.toml")
+        nlps[mode, compile_] = GaitNLP(model, s.nlp, s.kind)
+    b = nlps["automatic", "off"]
+    for a in (nlps["pointwise", "off"], nlps["pointwise", "fast"]):
+        _assert_same_derivatives(a, b, rng)
+    assert spec.nlp.ipopt.derivatives == "pointwise"
+
+
+def _assert_same_derivatives(a, b, rng):
     w = a.initial_guess(0.3, 0.6) + 0.05 * rng.normal(size=a.layout.n_w)
     p = a.targets()
     lam_g = rng.normal(size=a.lbg.size)
@@ -231,7 +238,6 @@ def test_pointwise_derivatives_equal_casadis(model, rng, objective):
             xa, xb = np.array(ca.DM(xa)), np.array(ca.DM(xb))
             scale = max(np.abs(xb).max(), 1.0)
             assert np.abs(xa - xb).max() <= 1e-9 * scale, name
-    assert spec.nlp.ipopt.derivatives == "pointwise"
 
 
 @pytest.mark.slow
