@@ -169,7 +169,7 @@ def run_bench(progress: Callable[[str], None] | None = None) -> dict:
     nlp_ip = build_nlp(spec_ip, model)
     solve_ip = _median_time(lambda: nlp_ip.solve(w0), 1)
     row("walk-0.4m build, first in this run (compiles C unless cached)", first_build, "s")
-    row("walk-0.4m build (compiled NLP, cache warm)" if nlp.compiled else "walk-0.4m build",
+    row("walk-0.4m build (compiled code cached)" if nlp.compiled else "walk-0.4m build",
         build, "s")
     row(f"walk-0.4m solve ({res.iterations} Ipopt iterations, compiled: {nlp.compiled})",
         solve, "s", solve_ip, "same NLP, in-process functions")
