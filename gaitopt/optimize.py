@@ -63,6 +63,21 @@ def initial_guess(nlp: GaitNLP, spec: ProblemSpec) -> np.ndarray:
     return nlp.guess_from_gait(gait)
 
 
+def continuation(nlp: GaitNLP, start: NLPResult, weight_sets: Sequence[dict[str, float]],
+                 progress: Callable[[int, float], None] | None = None) -> list[NLPResult]:
+    """Re-solve the built NLP for each set of objective weights in turn, each warm-started
+    (primal and dual) from the last converged solution, the first from ``start``: from a
+    regularising first stage to the problem's objective, or along a shrinking
+    regularisation weight."""
+    results, w, lam = [], start.w, start._lam
+    for weights in weight_sets:
+        res = nlp.solve(w, lam_g0=lam[0], lam_x0=lam[1], weights=weights, progress=progress)
+        results.append(res)
+        if res.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+            w, lam = res.w, res._lam
+    return results
+
+
 def solve_problem(spec: ProblemSpec, model: BipedModel | None = None,
                   progress: Callable[[int, float], None] | None = None,
                   verbose: bool = False) -> tuple[GaitNLP, NLPResult]:
@@ -73,27 +88,12 @@ def solve_problem(spec: ProblemSpec, model: BipedModel | None = None,
             "torque_squared"}:
         first = nlp.solve(w0, progress=progress, weights={"torque_squared": 1.0})
         if first.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-            lam_g, lam_x = first._lam
-            res = nlp.solve(first.w, lam_g0=lam_g, lam_x0=lam_x, progress=progress)
+            res, = continuation(nlp, first, [weights], progress)
             object.__setattr__(res, "iterations", res.iterations + first.iterations)
             object.__setattr__(res, "solve_time_s", res.solve_time_s + first.solve_time_s)
             object.__setattr__(res, "first_stage", first)      # a feasible profile to report
             return nlp, res
     return nlp, nlp.solve(w0, progress=progress)
-
-
-def continuation(nlp: GaitNLP, start: NLPResult,
-                 weight_sets: Sequence[dict[str, float]]) -> list[NLPResult]:
-    """Re-solve the built NLP for each set of objective weights in turn, each warm-started
-    (primal and dual) from the last converged solution, the first from ``start``.  Used to
-    follow a regularised optimum as the regularising weight shrinks."""
-    results, w, lam = [], start.w, start._lam
-    for weights in weight_sets:
-        res = nlp.solve(w, lam_g0=lam[0], lam_x0=lam[1], weights=weights)
-        results.append(res)
-        if res.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-            w, lam = res.w, res._lam
-    return results
 
 
 def sweep(spec: ProblemSpec, model: BipedModel | None = None,
