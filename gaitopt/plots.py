@@ -87,6 +87,23 @@ def power_profile(t: np.ndarray, tau: np.ndarray, dq: np.ndarray, windows: dict,
     return fig
 
 
+def least_input_figure(periods, inputs, gains, dae_period: float, dae_input: float) -> Figure:
+    """Least positive energy input of the S1-S4 profile against the step period, with the
+    net energy gain V(T) - V(0) and the DAE design's input for comparison."""
+    fig = Figure(figsize=(7.5, 4.2))
+    ax = fig.add_subplot()
+    ax.plot(periods, inputs, "o-", color="C3", lw=1.0, label="least positive input (NLP)")
+    ax.plot(periods, gains, "x--", color="0.4", lw=0.8, label="net gain V(T) - V(0)")
+    ax.plot([dae_period], [dae_input], "s", color="C0", label="DAE injection policy")
+    ax.set_xlabel("step period T [s]")
+    ax.set_ylabel("energy [J]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Least energy input the thesis's constraints allow, Vp = 1.4502 m/s")
+    fig.tight_layout()
+    return fig
+
+
 def line_figure(series, xlabel: str, ylabel: str, title: str,
                 size=(7.5, 4.2)) -> Figure:
     """One axes of labelled lines: ``series`` is a list of (x, y, label)."""

@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import io
+from . import io, plots
 from .control import load_controller
 from .errors import SolverError, SpecError
 from .report import Report, verdict
@@ -169,29 +169,56 @@ def run_reproduce(out: Path, quick: bool = False,
                      "under it (a row Ipopt did not converge is not an answer).")
             rep.table(["torque_squared weight", "Ipopt", "iterations",
                        "positive input [J]", "verified"], rows_path)
-        # like for like: the same NLP with the step lasting as long as the designed one
+        # like for like: the same NLP with the step period pinned, across the band and at
+        # the designed step's period
         T_dae = fast["step_period"]
-        spec_T = load_problem(P / "constant-energy-case4.toml", nlp_over + [
-            f"nlp.period_min={T_dae - 1e-4}", f"nlp.period_max={T_dae + 1e-4}"])
-        nlp_T, res_T = solve_problem(spec_T)
-        if res_T.success:
-            e_T = nlp_T.objective_terms(res_T.w)["positive_energy"]
-            summary["constant_energy"]["at_design_period"] = {
-                "step_period": res_T.gait.step_period, "positive_energy_input": e_T}
-            rep.para(f"The least input grows with the step's duration (the torso, started "
-                     f"from rest, is faster at the end of a longer step). With T fixed at "
-                     f"the designed step's {T_dae:.3f} s the same NLP needs {e_T:.2f} J, "
-                     f"against the DAE policy's {fast['energy_input']:.2f} J "
+        periods = sorted({spec.nlp.period_min, spec.nlp.period_max, T_dae,
+                          *np.linspace(spec.nlp.period_min, spec.nlp.period_max, 5)})
+        by_T = []
+        for T in periods:
+            spec_T = load_problem(P / "constant-energy-case4.toml", nlp_over + [
+                f"nlp.period_min={T - 1e-4}", f"nlp.period_max={T + 1e-4}"])
+            nlp_T, res_T = solve_problem(spec_T)
+            g = res_T.gait
+            by_T.append({"step_period": float(T), "ipopt_status": res_T.ipopt_status,
+                         "verified": res_T.success,
+                         "positive_energy_input": nlp_T.objective_terms(res_T.w)[
+                             "positive_energy"],
+                         "net_gain": float(g.V[-1] - g.V[0]), "step_length": g.step_length})
+        summary["constant_energy"]["by_step_period"] = by_T
+        rep.table(["T [s]", "Ipopt", "verified", "least input [J]", "net gain V(T)-V(0) [J]",
+                   "step length [m]"],
+                  [[f"{r['step_period']:.3f}", r["ipopt_status"],
+                    "yes" if r["verified"] else "no", f"{r['positive_energy_input']:.2f}",
+                    f"{r['net_gain']:.2f}", f"{r['step_length']:.3f}"] for r in by_T])
+        ok = [r for r in by_T if r["verified"]]
+        at_dae = next((r for r in ok if r["step_period"] == T_dae), None)
+        if ok:
+            io.save_figure(plots.least_input_figure(
+                [r["step_period"] for r in ok], [r["positive_energy_input"] for r in ok],
+                [r["net_gain"] for r in ok], T_dae, fast["energy_input"]),
+                out / "constant_energy" / "least_input_vs_period.png")
+        if at_dae is not None:
+            e_T = at_dae["positive_energy_input"]
+            waste = max(r["positive_energy_input"] - r["net_gain"] for r in ok)
+            rep.para(f"The least input grows with the step period (the torso, started from "
+                     f"rest, is faster at the end of a longer step), and it exceeds the net "
+                     f"gain V(T) - V(0) by at most {waste:.3f} J: the least-input profile "
+                     f"wastes nothing during the step, and what goes in is the kinetic energy "
+                     f"at heel strike, lost because every thesis-style step starts from rest. "
+                     f"With T fixed at the designed step's {T_dae:.3f} s the NLP needs "
+                     f"{e_T:.2f} J, against the DAE policy's {fast['energy_input']:.2f} J "
                      f"({e_T - fast['energy_input']:+.2f} J, "
                      f"{e_T / fast['energy_input'] - 1:+.1%}) for a step whose posture repeats "
                      f"only to {fast['repeatability_error']:.3f} rad, where the NLP's repeats "
                      f"exactly: at equal duration the thesis-style design puts in about the "
                      f"least energy its constraints allow; the energy is saved by shorter "
                      f"steps, not by a different profile.")
+            rep.figure("constant_energy/least_input_vs_period.png",
+                       "Least energy input against the step period")
         else:
-            summary["constant_energy"]["at_design_period"] = {"status": res_T.ipopt_status}
             rep.para(f"With T fixed at the designed step's {T_dae:.3f} s the NLP did not "
-                     f"converge (Ipopt {res_T.ipopt_status}).")
+                     f"converge.")
         rep.figure("constant_energy/power.png", "Where the energy goes in: dV/dt of the "
                    "reported S1-S4 profile")
         rep.figure("constant_energy/energy.png", "Energy profile of the reported S1-S4 profile")
