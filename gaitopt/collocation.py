@@ -37,6 +37,7 @@ from .errors import SpecError
 SCHEMES = ("hermite_simpson", "trapezoidal", "legendre", "radau")
 NVAR = 20      # q, dq, ddq, tau
 NEXTRA = 9     # impact: dθ_a+ (7), F (2)
+T_INDEX = 0    # the step period's place in w
 
 
 def _lagrange_basis(tau: np.ndarray):

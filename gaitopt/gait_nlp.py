@@ -18,11 +18,11 @@ dynamics D(q) ddq + h + G = tau at every mesh point, T free):
     energy as constant as possible (∫(dV/dt)² dt or the positive energy input).
 
 Targets (step length, speed) and the objective weights are NLP parameters, so one built
-solver serves a whole sweep with warm starts and every stage of a continuation.  Positive
-parts (positive work, positive energy input) are exact, through epigraph slacks in the
-layout.  Everything evaluated point by point is one SX Function; the NLP's Jacobian and
-Hessian are assembled from its per-point derivatives (:mod:`gaitopt.pointwise`) and
-compiled once, cached by a hash of the NLP.
+solver serves a whole sweep with warm starts and every stage of a continuation; the step
+period's bounds can be changed per solve.  Positive parts (positive work, positive energy
+input) are exact, through epigraph slacks in the layout.  Everything evaluated point by
+point is one SX Function; the NLP's Jacobian and Hessian are assembled from its per-point
+derivatives (:mod:`gaitopt.pointwise`), whose C is compiled once per model.
 """
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ import numpy as np
 from scipy.optimize import brentq, fsolve
 
 from . import codegen
-from .collocation import NVAR, NEXTRA, CollocationLayout
+from .collocation import NEXTRA, NVAR, T_INDEX, CollocationLayout
 from .errors import SolverError
 from .gait import Gait, HeelStrike
 from .gaitfuncs import GaitDesign
@@ -189,7 +189,7 @@ class GaitNLP:
             # per solve, for the parameters' multipliers, which a compiled Function cannot do)
             lib = codegen.compile_functions(point_fns, "gait_point", flags=("-O2",))
             point_fns = [lib[f.name()] for f in point_fns]
-            self.compiled = point_fns[0].class_name() != point.class_name()
+            self.compiled = point_fns[0] is not point      # (compile_functions falls back)
         w = ca.MX.sym("w", L.n_w)
         # parameters: step_length, speed, μ at the mesh points, then the objective weights
         p = ca.MX.sym("p", 3 + len(OBJECTIVES))
@@ -425,26 +425,33 @@ class GaitNLP:
             (self.design.speed if self.design else 0.0))
         mu = self.spec.friction * (1.0 - self.spec.friction_margin)
         weights = dict(weights if weights is not None else self.spec.objective)
-        # a slack whose term has zero weight would be pushed to infinity by Ipopt's barrier
-        # (its optimum under the barrier is s ≈ 2 μ / price); it gets a small price instead
-        slacked = (("positive_energy",) if self._slack_energy else ()) + (
-            ("positive_work",) if self._slack_joints else ())
-        if not any(weights.get(k, 0.0) > 0 for k in
-                   slacked + (("cost_of_transport",) if self._slack_joints else ())):
-            for k in slacked:
-                weights[k] = 1e-2
+        # slacks whose terms all have zero weight would be pushed to infinity by Ipopt's
+        # barrier (their optimum under it is s ≈ 2 μ / price): they get a small price
+        groups = {"positive_energy": ("positive_energy",) if self._slack_energy else (),
+                  "positive_work": ("positive_work", "cost_of_transport")
+                  if self._slack_joints else ()}
+        for term, users in groups.items():
+            if users and not any(weights.get(k, 0.0) > 0 for k in users):
+                weights[term] = 1e-2
         return np.r_[sl, sp, mu, [float(weights.get(k, 0.0)) for k in OBJECTIVES]]
 
     def solve(self, w0: np.ndarray, step_length: float | None = None,
               speed: float | None = None, lam_g0=None, lam_x0=None,
               progress: Callable[[int, float], None] | None = None,
-              weights: dict | None = None) -> NLPResult:
-        """Solve from ``w0`` for the given targets (and objective weights, default the
-        problem's); ``progress(iteration, objective)`` is called at every Ipopt iteration."""
+              weights: dict | None = None,
+              period: tuple[float, float] | None = None) -> NLPResult:
+        """Solve from ``w0`` for the given targets (objective weights and step-period bounds
+        ``period``, default the problem's); ``progress(iteration, objective)`` is called at
+        every Ipopt iteration."""
         p = self.targets(step_length, speed, weights)
         w0 = self.with_slacks(w0)
         self._progress.report, self._progress.k = progress, 0
-        args = dict(x0=w0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        lbx, ubx = self.lbx, self.ubx
+        if period is not None:
+            lbx, ubx, w0 = lbx.copy(), ubx.copy(), w0.copy()
+            lbx[T_INDEX], ubx[T_INDEX] = period
+            w0[T_INDEX] = min(max(w0[T_INDEX], period[0]), period[1])
+        args = dict(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
         solver = self.solver
         if lam_g0 is not None:
             args.update(lam_g0=lam_g0, lam_x0=lam_x0)

@@ -64,36 +64,48 @@ def initial_guess(nlp: GaitNLP, spec: ProblemSpec) -> np.ndarray:
 
 
 def continuation(nlp: GaitNLP, start: NLPResult, weight_sets: Sequence[dict[str, float]],
-                 progress: Callable[[int, float], None] | None = None) -> list[NLPResult]:
+                 progress: Callable[[int, float], None] | None = None,
+                 **solve_kw) -> list[NLPResult]:
     """Re-solve the built NLP for each set of objective weights in turn, each warm-started
     (primal and dual) from the last converged solution, the first from ``start``: from a
     regularising first stage to the problem's objective, or along a shrinking
-    regularisation weight."""
+    regularisation weight.  ``solve_kw`` go to every :meth:`GaitNLP.solve`."""
     results, w, lam = [], start.w, start._lam
     for weights in weight_sets:
-        res = nlp.solve(w, lam_g0=lam[0], lam_x0=lam[1], weights=weights, progress=progress)
+        res = nlp.solve(w, lam_g0=lam[0], lam_x0=lam[1], weights=weights, progress=progress,
+                        **solve_kw)
         results.append(res)
         if res.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
             w, lam = res.w, res._lam
     return results
 
 
-def solve_problem(spec: ProblemSpec, model: BipedModel | None = None,
-                  progress: Callable[[int, float], None] | None = None,
-                  verbose: bool = False) -> tuple[GaitNLP, NLPResult]:
-    nlp = build_nlp(spec, model, verbose)
-    w0 = initial_guess(nlp, spec)
+def solve_stages(nlp: GaitNLP, spec: ProblemSpec, w0: np.ndarray,
+                 progress: Callable[[int, float], None] | None = None,
+                 **solve_kw) -> NLPResult:
+    """Solve the built NLP of ``spec`` from ``w0``: with ``nlp.regularize_first`` and an
+    objective other than torque² alone, torque² first, then continued to the problem's
+    objective (the first stage is kept as ``first_stage``).  ``solve_kw`` go to every
+    :meth:`GaitNLP.solve` (e.g. ``period`` bounds)."""
     weights = spec.nlp.objective
     if spec.nlp.regularize_first and set(k for k, v in weights.items() if v > 0) != {
             "torque_squared"}:
-        first = nlp.solve(w0, progress=progress, weights={"torque_squared": 1.0})
+        first = nlp.solve(w0, progress=progress, weights={"torque_squared": 1.0}, **solve_kw)
         if first.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-            res, = continuation(nlp, first, [weights], progress)
+            res, = continuation(nlp, first, [weights], progress, **solve_kw)
             object.__setattr__(res, "iterations", res.iterations + first.iterations)
             object.__setattr__(res, "solve_time_s", res.solve_time_s + first.solve_time_s)
             object.__setattr__(res, "first_stage", first)      # a feasible profile to report
-            return nlp, res
-    return nlp, nlp.solve(w0, progress=progress)
+            return res
+    return nlp.solve(w0, progress=progress, **solve_kw)
+
+
+def solve_problem(spec: ProblemSpec, model: BipedModel | None = None,
+                  progress: Callable[[int, float], None] | None = None,
+                  verbose: bool = False) -> tuple[GaitNLP, NLPResult]:
+    """Build the NLP of ``spec``, make its initial guess and :func:`solve_stages`."""
+    nlp = build_nlp(spec, model, verbose)
+    return nlp, solve_stages(nlp, spec, initial_guess(nlp, spec), progress)
 
 
 def sweep(spec: ProblemSpec, model: BipedModel | None = None,

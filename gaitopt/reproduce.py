@@ -40,7 +40,7 @@ def run_reproduce(out: Path, quick: bool = False,
     from .simulate import SimulationSettings
     from .workflows import (run_compare, run_energy_comparison, run_simulation, run_sweep,
                             write_nlp_results)
-    from .optimize import continuation, solve_problem
+    from .optimize import continuation, initial_guess, solve_problem, solve_stages
     say = progress or (lambda m: None)
     out = Path(out)
     t_start = time.perf_counter()
@@ -174,15 +174,13 @@ def run_reproduce(out: Path, quick: bool = False,
         T_dae = fast["step_period"]
         periods = sorted({spec.nlp.period_min, spec.nlp.period_max, T_dae,
                           *np.linspace(spec.nlp.period_min, spec.nlp.period_max, 5)})
-        by_T = []
+        by_T, w0 = [], initial_guess(nlp, spec)      # one NLP, one guess, T bounds per solve
         for T in periods:
-            spec_T = load_problem(P / "constant-energy-case4.toml", nlp_over + [
-                f"nlp.period_min={T - 1e-4}", f"nlp.period_max={T + 1e-4}"])
-            nlp_T, res_T = solve_problem(spec_T)
+            res_T = solve_stages(nlp, spec, w0, period=(T - 1e-4, T + 1e-4))
             g = res_T.gait
             by_T.append({"step_period": float(T), "ipopt_status": res_T.ipopt_status,
                          "verified": res_T.success,
-                         "positive_energy_input": nlp_T.objective_terms(res_T.w)[
+                         "positive_energy_input": nlp.objective_terms(res_T.w)[
                              "positive_energy"],
                          "net_gain": float(g.V[-1] - g.V[0]), "step_length": g.step_length})
         summary["constant_energy"]["by_step_period"] = by_T

@@ -253,3 +253,16 @@ def test_benchmark_walk_04m_is_periodic_and_never_hyperextends(model):
     assert res.gait.q[:, [1, 4]].min() >= -1e-9
     assert res.verification.knee_min >= -1e-5
     assert res.gait.step_length == pytest.approx(0.4, abs=1e-8)
+
+
+def test_period_bounds_per_solve_leave_the_built_problem_alone(small):
+    """``solve(period=...)`` pins T for that solve only: the pinned solve ends inside the
+    new bounds, verified, and the problem's own bounds are unchanged afterwards."""
+    nlp, res = small
+    lbx0, ubx0 = nlp.lbx.copy(), nlp.ubx.copy()
+    T = res.gait.step_period + 0.05
+    pinned = nlp.solve(res.w, period=(T - 1e-4, T + 1e-4))
+    assert pinned.ipopt_status == "Solve_Succeeded" and pinned.success
+    assert abs(pinned.gait.step_period - T) <= 1e-4 + 1e-9
+    np.testing.assert_array_equal(nlp.lbx, lbx0)
+    np.testing.assert_array_equal(nlp.ubx, ubx0)
