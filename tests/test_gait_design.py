@@ -20,7 +20,12 @@ PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 
 def start_energy(case: int) -> float:
     """The start energy a thesis problem file carries (found by the start-energy search)."""
-    return load_problem(PROBLEMS / f"thesis-case{case}.toml").injection.start_energy
+    return injection(case).start_energy
+
+
+def injection(case: int) -> InjectionPolicy:
+    """The injection policy of a thesis problem file (``fewest``, with its start energy)."""
+    return load_problem(PROBLEMS / f"thesis-case{case}.toml").injection
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +35,7 @@ def fast_designer(model):
 
 @pytest.fixture(scope="module")
 def fast_gait(fast_designer):
-    return fast_designer.design(Q0, policy=InjectionPolicy(start_energy=start_energy(4)))
+    return fast_designer.design(Q0, policy=injection(4))
 
 
 def test_constraint_functions_match_their_definitions(model, rng):
@@ -147,8 +152,7 @@ def test_fast_case_is_near_the_thesis(fast_gait, model):
 def test_energy_input_needed_at_start_and_grows_with_speed(model):
     inputs = []
     for vp, case in ((0.5596, 1), (1.4502, 4)):
-        g = GaitDesigner(model, GaitDesign(speed=vp)).design(
-            Q0, policy=InjectionPolicy(start_energy=start_energy(case)))
+        g = GaitDesigner(model, GaitDesign(speed=vp)).design(Q0, policy=injection(case))
         assert g.completed
         inputs.append(g.energy_input)
     assert inputs[1] > inputs[0]
@@ -193,8 +197,9 @@ def test_S4_started_off_its_manifold_decays_as_the_stabilisation_prescribes(mode
     spec = load_problem("problems/thesis-case4.toml")
     q0 = np.array(spec.initial.q) + np.r_[0, 0, 0, 0.02, 0]
     d = spec.design
-    gait = GaitDesigner(model, d, spec.integrator).design(q0, np.zeros(5),
-                                                           replace(spec.injection))
+    gait = GaitDesigner(model, d, spec.integrator).design(
+        q0, np.zeros(5), replace(spec.injection, policy="restore_monitor",
+                                 start_energy=10.456))     # enough to lift the moved foot
     assert gait.t[-1] > 0.1
     xc3 = np.array(model.torso_com(gait.q.T))[0]
     xT = np.array(model.swing_foot(gait.q.T))[0]

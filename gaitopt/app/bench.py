@@ -1,7 +1,8 @@
 """``gaitopt bench``: timings of the hot paths, each beside a reference implementation.
 
 Measured in one run on this machine: model build; one evaluation of D, h, G together
-(generated C vs the in-process CasADi VM); one designed step (IDAS); walk-0.4m build and
+(generated C vs the in-process CasADi VM); designed steps with both injection policies and
+a replayed schedule (IDAS, beside the implementation before 0.5); walk-0.4m build and
 solve (compiled NLP vs in-process, and vs the same problem written plainly with
 casadi.Opti, as MX and expanded to SX); ten steps of sliding-mode walking (compiled closed loop
 vs a NumPy + scipy.integrate.solve_ivp loop); one controller evaluation in generated C;
@@ -148,13 +149,41 @@ def _bench_model(row: _Rows, model) -> None:
 
 
 def _bench_design(row: _Rows, model, P) -> None:
+    """Designed steps of thesis case 4 (and the medium speed) with both policies, beside
+    the implementation before gaitopt 0.5 (in-process DAE, IDAS restarted at every 2 ms
+    output); a step's schedule replayed; the start-energy search with ``fewest``."""
+    from dataclasses import replace
     from gaitopt.app.spec import load_problem
+    from gaitopt.design.dae import GaitDesigner
     from gaitopt.design.start_energy import design_gait
-    row.say("designed step")
+    row.say("designed steps")
     spec4 = load_problem(P / "thesis-case4.toml")
-    design_gait(spec4, model)
-    row("one designed step (IDAS, thesis case 4)",
-        _median_time(lambda: design_gait(spec4, model), 3), "s")
+    q0 = np.array(spec4.initial.q)
+    fast = GaitDesigner(model, spec4.design, spec4.integrator)
+    before = GaitDesigner(model, spec4.design, spec4.integrator, fast=False)
+    old = replace(spec4.injection, policy="restore_monitor", start_energy=10.456)
+    gait = fast.design(q0, None, old)
+    row("one designed step, restore_monitor (IDAS, case 4, 40 injections)",
+        _median_time(lambda: fast.design(q0, None, old), 5), "s",
+        _median_time(lambda: before.design(q0, None, old), 3), "before 0.5")
+    row("one designed step, fewest look-ahead (case 4)",
+        _median_time(lambda: fast.design(q0, None, spec4.injection), 3), "s")
+    spec2 = load_problem(P / "thesis-case2.toml")
+    fast2 = GaitDesigner(model, spec2.design, spec2.integrator)
+    row("one designed step, fewest look-ahead (case 2)",
+        _median_time(lambda: fast2.design(np.array(spec2.initial.q), None, spec2.injection), 3),
+        "s")
+    row("a step with given injections (replay, case 4, 40 injections)",
+        _median_time(lambda: fast.replay(q0, None, gait.injections), 5) * 1e3, "ms",
+        _median_time(lambda: before.replay(q0, None, gait.injections), 3) * 1e3, "before 0.5")
+    auto = replace(spec4, start_search=_start_search(spec4))
+    row("start-energy search, fewest (case 4, 13-point scan + Brent)",
+        _median_time(lambda: design_gait(auto, model), 1), "s")
+
+
+def _start_search(spec):
+    from gaitopt.app.spec import StartEnergySearch
+    return StartEnergySearch(low=2.0, high=14.0, count=13)
 
 
 def _bench_nlp(row: _Rows, model, P) -> None:

@@ -115,31 +115,7 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
         ini = top.sub("initial", ("q", "dq"))
         initial = InitialState(q=ini.vector("q", 5, THESIS_INITIAL_POSTURE),
                                dq=ini.vector("dq", 5, (0.0,) * 5))
-        inj = top.sub("injection", ("policy", "start_energy", "monitor_threshold",
-                                    "monitor_target", "energy", "max_injections",
-                                    "start_energy_low", "start_energy_high",
-                                    "start_energy_count"))
-        search = None
-        start_energy = 8.0
-        if inj.has("start_energy") and inj.data["start_energy"] == "auto":
-            search = StartEnergySearch(
-                low=inj.number("start_energy_low", 2.0, positive=True),
-                high=inj.number("start_energy_high", 16.0, positive=True),
-                count=inj.integer("start_energy_count", 15, minimum=2))
-            if not search.high > search.low:
-                raise SpecError("must be > start_energy_low", key="injection.start_energy_high")
-        else:
-            if inj.has("start_energy") and isinstance(inj.data["start_energy"], str):
-                raise SpecError(f"expected a number [J] or \"auto\", got "
-                                f"{inj.data['start_energy']!r}", key="injection.start_energy")
-            start_energy = inj.number("start_energy", 8.0)
-        injection = InjectionPolicy(
-            policy=inj.string("policy", "restore_monitor"),
-            start_energy=start_energy,
-            monitor_threshold=inj.number("monitor_threshold", 0.1),
-            monitor_target=inj.number("monitor_target", 0.15),
-            energy=inj.number("energy", 1.0),
-            max_injections=inj.integer("max_injections", 200))
+        injection, search = _parse_injection(top)
         it = top.sub("integrator", ("abstol", "reltol", "output_step", "max_time", "event_tol",
                                     "impasse_tol", "lift_height", "min_hip_height",
                                     "max_foot_height", "max_energy_input"))
@@ -170,6 +146,39 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
                            nlp=nlp, sweep=sweep, source=source, raw=dict(data), slope=slope)
     except SpecError as exc:
         raise exc.with_source(source) from None
+
+
+def _parse_injection(top: Table) -> tuple[InjectionPolicy, StartEnergySearch | None]:
+    """The ``[injection]`` table: the policy and, for ``start_energy = "auto"``, the search."""
+    inj = top.sub("injection", ("policy", "start_energy", "monitor_threshold",
+                                "monitor_target", "energy", "max_injections",
+                                "lookahead_max_energy", "lookahead_count",
+                                "start_energy_low", "start_energy_high",
+                                "start_energy_count"))
+    search = None
+    start_energy = 8.0
+    if inj.has("start_energy") and inj.data["start_energy"] == "auto":
+        search = StartEnergySearch(
+            low=inj.number("start_energy_low", 2.0, positive=True),
+            high=inj.number("start_energy_high", 16.0, positive=True),
+            count=inj.integer("start_energy_count", 15, minimum=2))
+        if not search.high > search.low:
+            raise SpecError("must be > start_energy_low", key="injection.start_energy_high")
+    else:
+        if inj.has("start_energy") and isinstance(inj.data["start_energy"], str):
+            raise SpecError(f"expected a number [J] or \"auto\", got "
+                            f"{inj.data['start_energy']!r}", key="injection.start_energy")
+        start_energy = inj.number("start_energy", 8.0)
+    injection = InjectionPolicy(
+        policy=inj.string("policy", "restore_monitor"),
+        start_energy=start_energy,
+        monitor_threshold=inj.number("monitor_threshold", 0.1),
+        monitor_target=inj.number("monitor_target", 0.15),
+        energy=inj.number("energy", 1.0),
+        max_injections=inj.integer("max_injections", 200),
+        lookahead_max_energy=inj.number("lookahead_max_energy", 20.0),
+        lookahead_count=inj.integer("lookahead_count", 12, minimum=2))
+    return injection, search
 
 
 def _with_guess_problem(nlp: NLPSpec, source: str) -> NLPSpec:

@@ -69,6 +69,39 @@ class GaitDesign:
                             f"{', '.join(APPROACHES)}", key="design.approach")
 
 
+def constraint_expressions(model: BipedModel, q, dq, ddq, speed, knee_bias, alpha, beta, lam,
+                           approach: str = "stabilised"):
+    """S1..S4 (eqs. 3.1-3.4), their rates S1'..S4', S5 (3.5) and the stabilised residual r
+    (3.6, 3.16) as expressions in q, dq, ddq; the targets and gains may be numbers or
+    symbols (the compiled design DAE takes them at run time).  Returns
+    ``(S1, S2, S3, S4, dS, S5, r)``."""
+    x_c3 = model.torso_com(q)[0]
+    x_T = model.swing_foot(q)[0]
+    S1 = q[0] - q[1] - q[2]
+    S2 = ca.jtimes(x_c3, q, dq) - speed
+    S3 = q[1] - knee_bias
+    S4 = 2 * x_c3 - x_T
+
+    def d1(expr):      # time derivative of a function of q
+        return ca.jtimes(expr, q, dq)
+
+    def d2(expr):      # second time derivative of a function of q
+        first = d1(expr)
+        return ca.jtimes(first, q, dq) + ca.jtimes(first, dq, ddq)
+
+    dS2 = ca.jtimes(S2, q, dq) + ca.jtimes(S2, dq, ddq)
+    V = model.energy(q, dq)
+    S5 = ca.jtimes(V, q, dq) + ca.jtimes(V, dq, ddq)
+    r = ca.vertcat(
+        d2(S1) + alpha * d1(S1) + beta * S1,
+        dS2 - lam * S2,
+        d2(S3) + alpha * d1(S3) + beta * S3,
+        d2(S4) + alpha * d1(S4) + beta * S4 if approach == "stabilised" else d2(S4),
+        S5,
+    )
+    return S1, S2, S3, S4, ca.vertcat(d1(S1), dS2, d1(S3), d1(S4)), S5, r
+
+
 class GaitConstraints:
     """Named Functions of S1..S5, their AD time derivatives and the stabilised residual.
 
@@ -90,41 +123,16 @@ class GaitConstraints:
         q = ca.SX.sym("q", 5)
         dq = ca.SX.sym("dq", 5)
         ddq = ca.SX.sym("ddq", 5)
-        a, b, lam = design.alpha, design.beta, design.lam
-
-        x_c3 = model.torso_com(q)[0]
-        x_T = model.swing_foot(q)[0]
-        S1 = q[0] - q[1] - q[2]
-        S2 = ca.jtimes(x_c3, q, dq) - design.speed
-        S3 = q[1] - design.knee_bias
-        S4 = 2 * x_c3 - x_T
-
-        def d1(expr):      # time derivative of a function of q (and dq)
-            return ca.jtimes(expr, q, dq)
-
-        def d2(expr):      # second time derivative of a function of q
-            first = d1(expr)
-            return ca.jtimes(first, q, dq) + ca.jtimes(first, dq, ddq)
-
-        dS2 = ca.jtimes(S2, q, dq) + ca.jtimes(S2, dq, ddq)
-        V = model.energy(q, dq)
-        S5 = ca.jtimes(V, q, dq) + ca.jtimes(V, dq, ddq)
-
-        r = ca.vertcat(
-            d2(S1) + a * d1(S1) + b * S1,
-            dS2 - lam * S2,
-            d2(S3) + a * d1(S3) + b * S3,
-            d2(S4) + a * d1(S4) + b * S4 if design.approach == "stabilised" else d2(S4),
-            S5,
-        )
+        S1, S2, S3, S4, dS, S5, r = constraint_expressions(
+            model, q, dq, ddq, design.speed, design.knee_bias, design.alpha, design.beta,
+            design.lam, design.approach)
         A = ca.jacobian(r, ddq)
         rhs = -ca.substitute(r, ddq, ca.SX.zeros(5))
 
         self.constraints = ca.Function("constraints", [q, dq], [ca.vertcat(S1, S2, S3, S4)],
                                        ["q", "dq"], ["S"])
-        self.constraint_rates = ca.Function(
-            "constraint_rates", [q, dq, ddq], [ca.vertcat(d1(S1), dS2, d1(S3), d1(S4))],
-            ["q", "dq", "ddq"], ["dS"])
+        self.constraint_rates = ca.Function("constraint_rates", [q, dq, ddq], [dS],
+                                            ["q", "dq", "ddq"], ["dS"])
         self.energy_rate = ca.Function("energy_rate", [q, dq, ddq], [S5], ["q", "dq", "ddq"],
                                        ["S5"])
         self.residual = ca.Function("gait_residual", [q, dq, ddq], [r], ["q", "dq", "ddq"], ["r"])

@@ -20,9 +20,11 @@ intervals (default 2 ms).  Along the solution gaitopt watches
 * swing-knee hyperextension (q4 < 0), a foot that scuffs the ground behind the
   stance foot, and a time limit: the step stops cleanly with a reason.
 
-Policies for injections (``InjectionPolicy.policy``):
-``restore_monitor`` (jump until |m| = ``monitor_target``: the least jump that buys
-a set distance from the singular set), ``fixed_energy`` (each jump adds ``energy``
+Policies for injections (``InjectionPolicy.policy``): ``fewest`` (a look-ahead that
+shoots the rest of the step to choose each mid-step injection; see
+:mod:`gaitopt.design.lookahead`), ``restore_monitor`` (jump until |m| =
+``monitor_target``: the least jump that buys a set distance from the singular set),
+``fixed_energy`` (each jump adds ``energy``
 J), ``none`` (stop at the first impasse and report it).  The start from rest always
 needs ``start_energy`` J: at dq = c·δ the monitor does not depend on c, so no
 singularity measure can choose the amount.
@@ -36,13 +38,16 @@ import os
 import sys
 import time
 from dataclasses import dataclass
+from typing import Sequence
 
 import casadi as ca
 import numpy as np
 
 from gaitopt.core.errors import SpecError
-from gaitopt.core.gait import Gait, HeelStrike
-from gaitopt.design.constraint_functions import GaitConstraints, GaitDesign
+from gaitopt.core.gait import Gait, HeelStrike, Injection
+from gaitopt.core import codegen
+from gaitopt.design.constraint_functions import (GaitConstraints, GaitDesign,
+                                                 constraint_expressions)
 from gaitopt.model.impact import impact_is_physical
 from gaitopt.model.biped import BipedModel
 from gaitopt.core.rootfind import first_crossing
@@ -50,7 +55,7 @@ from gaitopt.design.step_run import StepFailed, StepRun
 
 log = logging.getLogger(__name__)
 
-POLICIES = ("restore_monitor", "fixed_energy", "none")
+POLICIES = ("fewest", "restore_monitor", "fixed_energy", "none")
 
 
 @dataclass(frozen=True)
@@ -64,6 +69,8 @@ class InjectionPolicy:
         monitor_target: |m| after a ``restore_monitor`` jump, in (threshold, 1).
         energy: energy of each ``fixed_energy`` jump [J], > 0.
         max_injections: stop after this many mid-step injections.
+        lookahead_max_energy: ``fewest``: the largest single mid-step injection tried [J].
+        lookahead_count: ``fewest``: energies shot per impasse (>= 2).
     """
 
     policy: str = "restore_monitor"
@@ -72,6 +79,8 @@ class InjectionPolicy:
     monitor_target: float = 0.15
     energy: float = 1.0
     max_injections: int = 200
+    lookahead_max_energy: float = 20.0
+    lookahead_count: int = 12
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
@@ -86,6 +95,11 @@ class InjectionPolicy:
             raise SpecError("must lie in (monitor_threshold, 1)", key="injection.monitor_target")
         if not self.energy > 0:
             raise SpecError(f"{self.energy} J is not allowed; must be > 0", key="injection.energy")
+        if not self.lookahead_max_energy > 0:
+            raise SpecError(f"{self.lookahead_max_energy} J is not allowed; must be > 0",
+                            key="injection.lookahead_max_energy")
+        if not (isinstance(self.lookahead_count, int) and self.lookahead_count >= 2):
+            raise SpecError("must be a whole number >= 2", key="injection.lookahead_count")
         if not (isinstance(self.max_injections, int) and self.max_injections >= 0):
             raise SpecError("must be a whole number >= 0", key="injection.max_injections")
 
@@ -152,32 +166,24 @@ class GaitDesigner:
     """Designs one step from the constraint functions; build once, call :meth:`design` often."""
 
     def __init__(self, model: BipedModel, design: GaitDesign,
-                 settings: IntegratorSettings | None = None):
+                 settings: IntegratorSettings | None = None, *, fast: bool = True):
+        """``fast=False`` is the implementation before gaitopt 0.5 (the in-process DAE,
+        IDAS restarted at every output interval), kept for the benchmark and the tests
+        that show both give the same gait."""
         self.model = model
+        self.max_run = 16 if fast else 1
         self.gait_design = design
         self.settings = settings or IntegratorSettings()
         self.gc = GaitConstraints(model, design)
-        # IDAS is restarted at every output interval and after every injection.  To start
+        # IDAS runs over up to 16 output intervals and is restarted after every event and
+        # injection (and, near an impasse, at every output interval).  To start
         # each run from an exactly consistent point without IDACalcIC (whose line search
         # fails on near-singular but consistent states), integrate the deviation
         #     x(s) = x0 + s h f0 + y(s),   s in [0, 1],   f0 = (dq0, ddq0),
         # so y(0) = 0 and y'(0) = 0 are consistent by construction.
-        y = ca.SX.sym("y", 10)
-        z = ca.SX.sym("z", 5)
-        tau_s = ca.SX.sym("s")
-        h = ca.SX.sym("h")
-        x0 = ca.SX.sym("x0", 10)
-        f0 = ca.SX.sym("f0", 10)
-        x = x0 + tau_s * h * f0 + y
-        dae = {"t": tau_s, "x": y, "z": z, "p": ca.vertcat(h, x0, f0),
-               "ode": h * (ca.vertcat(x[5:], z) - f0),
-               "alg": self.gc.residual(x[:5], x[5:], z)}
-        s = self.settings
-        self._step = ca.integrator("gait_dae_step", "idas", dae, 0.0, 1.0,
-                                   {"abstol": s.abstol, "reltol": s.reltol,
-                                    "calc_ic": False, "suppress_algebraic": True,
-                                    "max_num_steps": 20000, "disable_internal_warnings": True,
-                                    "show_eval_warnings": False})
+        self._dae, self._design_values = self._compiled_dae(model, design, fast)
+        self._step = self._integrator(1)
+        self._grids: dict[int, ca.Function] = {}
         x = ca.SX.sym("x", 10)
         q, dq = x[:5], x[5:]
         A, b = self.gc.linear_system(q, dq)
@@ -187,20 +193,76 @@ class GaitDesigner:
                                                model.joint_positions(q)[1, 2])], ["x"], ["e"])
         self._ddq = ca.Function("gait_consistent_ddq", [x], [ca.solve(A, b)], ["x"], ["ddq"])
 
+    @staticmethod
+    def _compiled_dae(model: BipedModel, design: GaitDesign,
+                      compile: bool = True) -> tuple[ca.Function, np.ndarray]:
+        """The DAE of the deviation y(s) (see above) as one Function, compiled to C (with its
+        Jacobian, which IDAS loads as ``jac_gait_dae``) and cached.  The targets and gains
+        (Vp, σ, α, β, λ) are parameters, so one library serves every design of a robot;
+        without a compiler the in-process Function is used (about 1.7x slower)."""
+        y, z = ca.SX.sym("y", 10), ca.SX.sym("z", 5)
+        s, h = ca.SX.sym("s"), ca.SX.sym("h")
+        x0, f0 = ca.SX.sym("x0", 10), ca.SX.sym("f0", 10)
+        g = ca.SX.sym("design", 5)                       # Vp, sigma, alpha, beta, lambda
+        q, dq, ddq = ca.SX.sym("q", 5), ca.SX.sym("dq", 5), ca.SX.sym("ddq", 5)
+        residual = ca.Function("r", [q, dq, ddq, g], [constraint_expressions(
+            model, q, dq, ddq, g[0], g[1], g[2], g[3], g[4], design.approach)[-1]])
+        x = x0 + s * h * f0 + y
+        r = residual(x[:5], x[5:], z, g)
+        empty = ca.SX(0, 1)
+        fn = ca.Function(f"gait_dae_{design.approach}", [s, y, z, ca.vertcat(h, x0, f0, g),
+                                                         ca.SX.sym("u", 0)],
+                         [h * (ca.vertcat(x[5:], z) - f0), r, empty, empty],
+                         ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
+        values = np.array([design.speed, design.knee_bias, design.alpha, design.beta, design.lam])
+        if not compile or codegen.find_compiler() is None:
+            return fn, values
+        compiled = codegen.compile_functions([fn, fn.jacobian()], "gait_dae", flags=("-O1",))
+        return compiled[fn.name()], values
+
     # ------------------------------------------------------------ primitives
+    def _integrator(self, n: int) -> ca.Function:
+        """IDAS over s in [0, 1] with n equal output intervals (one call, no restarts)."""
+        s = self.settings
+        grid = 1.0 if n == 1 else [k / n for k in range(1, n + 1)]
+        return ca.integrator(f"gait_dae_step{'' if n == 1 else n}", "idas", self._dae, 0.0,
+                             grid, {"abstol": s.abstol, "reltol": s.reltol,
+                                    "calc_ic": False, "suppress_algebraic": True,
+                                    "max_num_steps": 20000, "disable_internal_warnings": True,
+                                    "show_eval_warnings": False})
+
+    def _integrate_outputs(self, x: np.ndarray, h: float, n: int) -> np.ndarray:
+        """The states after 1..n output intervals of length h, by one IDAS run (columns).
+        IDAS is not restarted at the outputs, which is what makes a step fast: a restart
+        costs the order and step-size ramp-up of BDF (about 10x for 2 ms intervals)."""
+        if n not in self._grids:
+            self._grids[n] = self._integrator(n)
+        z0 = np.array(self._ddq(x)).ravel()
+        if not np.all(np.isfinite(z0)):
+            raise StepFailed("singular algebraic system")
+        f0 = np.r_[x[5:], z0]
+        try:
+            out = self._grids[n](x0=np.zeros(10), z0=z0, p=np.r_[n * h, x, f0, self._design_values])
+        except RuntimeError as exc:
+            raise StepFailed(str(exc).strip().splitlines()[-1]) from None
+        frac = np.arange(1, n + 1) / n
+        return x[:, None] + n * h * f0[:, None] * frac[None, :] + np.array(out["xf"])
+
     def _integrate(self, x: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
         z0 = np.array(self._ddq(x)).ravel()
         if not np.all(np.isfinite(z0)):
             raise StepFailed("singular algebraic system")
         f0 = np.r_[x[5:], z0]
         try:
-            out = self._step(x0=np.zeros(10), z0=z0, p=np.r_[h, x, f0])
+            out = self._step(x0=np.zeros(10), z0=z0, p=np.r_[h, x, f0, self._design_values])
         except RuntimeError as exc:
             raise StepFailed(str(exc).strip().splitlines()[-1]) from None
         return x + h * f0 + np.array(out["xf"]).ravel(), np.array(out["zf"]).ravel()
 
     def _event_values(self, x: np.ndarray) -> np.ndarray:
-        return np.array(self._events(x)).ravel()     # x_e, y_e, q4, m, hip height
+        """x_e, y_e, q4, m, hip height (one state, or a row per column of states)."""
+        e = np.array(self._events(x))
+        return e.ravel() if x.ndim == 1 else e.T
 
     def _locate(self, x: np.ndarray, h_hi: float, g, g_tol: float = 0.0) -> float:
         """Smallest h in (0, h_hi] with g(state(h)) >= 0, given g(state(0)) < 0; an IDAS
@@ -212,27 +274,40 @@ class GaitDesigner:
                 return None
         return first_crossing(g_at, h_hi, g(x), self.settings.event_tol, g_tol)
 
+    def _jump_for_energy(self, q: np.ndarray, dq: np.ndarray, energy: float,
+                         sign: float) -> np.ndarray:
+        """The jump sign·u·δ (u >= 0) along the injection direction that adds ``energy`` J:
+        ΔV = u (δᵀD dq) sign + u² (δᵀD δ)/2, solved for u."""
+        delta = np.array(self.gc.injection_direction(q)).ravel()
+        D = np.array(self.model.mass_matrix(q))
+        a, b = float(delta @ D @ dq), float(delta @ D @ delta)
+        u = (-sign * a + math.sqrt(max(a * a + 2 * b * energy, 0.0))) / b
+        return sign * u * delta
+
+    def _growth_sign(self, q: np.ndarray, dq: np.ndarray) -> float:
+        """The sign of a jump along δ that makes |m| grow (away from the impasse)."""
+        delta = np.array(self.gc.injection_direction(q)).ravel()
+        eps = 1e-6 * max(1.0, float(np.linalg.norm(dq)))
+        m_plus = abs(float(self.gc.swing_monitor(q, dq + eps * delta)))
+        return 1.0 if m_plus >= abs(float(self.gc.swing_monitor(q, dq - eps * delta))) else -1.0
+
     def _injection(self, q: np.ndarray, dq: np.ndarray, policy: InjectionPolicy,
                    kind: str) -> np.ndarray:
-        """The velocity jump c·δ for an injection of the given kind."""
+        """The velocity jump c·δ for an injection of the given kind (not ``fewest``'s
+        mid-step jumps, which :mod:`gaitopt.design.lookahead` chooses)."""
         m = self.model
-        delta = np.array(self.gc.injection_direction(q)).ravel()
-        D = np.array(m.mass_matrix(q))
-        a, b = float(delta @ D @ dq), float(delta @ D @ delta)
         if kind == "start":
+            delta = np.array(self.gc.injection_direction(q)).ravel()
             vy = float(m.swing_foot_velocity(q, delta)[1])
-            sign = 1.0 if vy >= 0 else -1.0              # lift the foot
-            u = (-sign * a + math.sqrt(max(a * a + 2 * b * policy.start_energy, 0.0))) / b
-            return sign * u * delta
+            return self._jump_for_energy(q, dq, policy.start_energy, 1.0 if vy >= 0 else -1.0)
+        sign = self._growth_sign(q, dq)
+        if policy.policy == "fixed_energy":
+            return self._jump_for_energy(q, dq, policy.energy, sign)
+        delta = np.array(self.gc.injection_direction(q)).ravel()
 
         def mon(c: float) -> float:
             return abs(float(self.gc.swing_monitor(q, dq + c * delta)))
 
-        eps = 1e-6 * max(1.0, float(np.linalg.norm(dq)))
-        sign = 1.0 if mon(eps) >= mon(-eps) else -1.0     # the direction that grows |m|
-        if policy.policy == "fixed_energy":
-            u = (-sign * a + math.sqrt(max(a * a + 2 * b * policy.energy, 0.0))) / b
-            return sign * u * delta
         target = policy.monitor_target
         c_hi = 0.1 * max(1.0, float(np.linalg.norm(dq)))
         while mon(sign * c_hi) < target:
@@ -251,16 +326,26 @@ class GaitDesigner:
         with _sundials_quiet():
             return self._design(q0, dq0, policy)
 
-    def _design(self, q0, dq0, policy: InjectionPolicy | None) -> Gait:
+    def replay(self, q0, dq0, injections: Sequence[Injection]) -> Gait:
+        """Integrate one step from (q0, dq0) with the given injections (each velocity jump
+        applied at its time; no impasse is located, no policy chooses) until heel strike or
+        a stop: a designed step's schedule run again, or one from elsewhere."""
+        with _sundials_quiet():
+            return self._design(q0, dq0, InjectionPolicy(policy="none", monitor_threshold=1e-3,
+                                                         monitor_target=2e-3),
+                                schedule=sorted(injections, key=lambda i: i.t))
+
+    def _design(self, q0, dq0, policy: InjectionPolicy | None, schedule=None) -> Gait:
         wall0 = time.perf_counter()
         q0 = np.asarray(q0, float)
         dq0 = np.zeros(5) if dq0 is None else np.asarray(dq0, float)
-        run = StepRun(self, q0, dq0, policy or InjectionPolicy())
+        run = StepRun(self, q0, dq0, policy or InjectionPolicy(), schedule)
         run.run()
         gait = self._assemble(np.array(run.ts), np.array(run.xs), run.injections, run.heel,
                               run.status, run.reason)
         object.__setattr__(gait, "info", {**gait.info, "wall_time_s": time.perf_counter() - wall0,
-                                          "impasse_points": run.n_impasse})
+                                          "impasse_points": run.n_impasse,
+                                          "lookahead_shots": run.stats["shots"]})
         return gait
 
     # ---------------------------------------------------------------- results

@@ -35,6 +35,9 @@ def _score(gait: Gait, relabel: np.ndarray) -> float:
     return gait.repeatability_error(relabel)
 
 
+REPEATABILITY_TIE = 1e-3    # rad: repeatability errors this close count as equal
+
+
 def design_gait(spec: DesignProblem, model: BipedModel | None = None,
                 progress: Callable[[str], None] | None = None) -> Gait:
     """Design one step for a ``design`` problem.
@@ -42,7 +45,8 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
     With ``injection.start_energy = "auto"`` the start energy is scanned over
     ``[start_energy_low, start_energy_high]`` and the acceptable step (heel strike,
     physical impact, no knee hyperextension) with the smallest repeatability error is
-    kept; its ``info["start_energy_scan"]`` lists every candidate.
+    kept (among those within ``REPEATABILITY_TIE`` of the best, the one with the least
+    total input); its ``info["start_energy_scan"]`` lists every candidate.
     """
     model = model or BipedModel(spec.params)
     designer = GaitDesigner(model, spec.design, spec.integrator)
@@ -60,7 +64,10 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
             cache[E0] = (_score(gait, model.R), gait)
             scan.append({"start_energy": E0, "status": gait.status,
                          "repeatability_error": gait.repeatability_error(model.R),
-                         "step_period": gait.step_period})
+                         "step_period": gait.step_period,
+                         "energy_input": sum(i.dV for i in gait.injections),
+                         "mid_step_injections": sum(1 for i in gait.injections
+                                                    if i.kind == "impasse")})
             if progress:
                 progress(f"start energy {E0:7.3f} J: {gait.status}, repeatability "
                          f"{scan[-1]['repeatability_error']:.3f} rad")
@@ -76,7 +83,11 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
         lo, hi = grid[max(i_best - 1, 0)], grid[min(i_best + 1, len(grid) - 1)]
         minimize_scalar(lambda E: min(evaluate(E), 1e3), bounds=(lo, hi), method="bounded",
                         options={"xatol": 1e-3 * (s.high - s.low), "maxiter": 12})
-    best_score, best = min(cache.values(), key=lambda sg: sg[0])
+    # the goal: repeatability of the positions first, then the least total input among
+    # designs within REPEATABILITY_TIE rad of the best
+    best_score = min(sc for sc, _ in cache.values())
+    near = [g for sc, g in cache.values() if sc <= best_score + REPEATABILITY_TIE]
+    best = min(near, key=lambda g: sum(i.dV for i in g.injections)) if near else None
     if not np.isfinite(best_score):      # nothing acceptable: report the longest attempt
         best = max((g for _, g in cache.values()), key=lambda g: g.step_period)
     info = {**best.info, "start_energy": best.injections[0].dV if best.injections else None,

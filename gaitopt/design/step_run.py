@@ -11,6 +11,8 @@ a swing foot flung up ends the step.
 """
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from gaitopt.core.gait import HeelStrike, Injection
@@ -23,17 +25,22 @@ class StepFailed(Exception):
 class StepRun:
     """The mutable state of one designed step; :meth:`run` drives it to its end."""
 
-    def __init__(self, designer, q0: np.ndarray, dq0: np.ndarray, policy):
+    def __init__(self, designer, q0: np.ndarray, dq0: np.ndarray, policy, schedule=None):
         self.d, self.policy, self.s = designer, policy, designer.settings
+        self.schedule = list(schedule or [])       # given injections (replay), by time
+        self.stats = {"shots": 0}                  # shared with every branch (look-ahead)
         self.x = np.r_[q0, dq0]
         self.t = 0.0
         self.ts, self.xs = [0.0], [self.x.copy()]
         self.injections: list[Injection] = []
         self.status, self.reason = "max_time", f"no heel strike within {self.s.max_time} s"
         self.heel: HeelStrike | None = None
-        self.foot0 = designer._event_values(self.x)[1]
+        self.foot_start = designer._event_values(self.x)[:2]
+        self.foot0 = self.foot_start[1]
         self.lifted = False
         self.n_impasse = 0
+        self.m_last = designer._event_values(self.x)[3]
+        self.run_length = 1
 
     def record(self, t: float, x: np.ndarray) -> None:
         self.t, self.x = t, x
@@ -45,27 +52,57 @@ class StepRun:
         return True
 
     def inject(self, kind: str) -> None:
-        """A velocity jump of the swing leg (eq. 3.17's direction), recorded with its ΔV."""
+        """A velocity jump of the swing leg (eq. 3.17's direction) set by the policy."""
+        self.apply_jump(self.d._injection(self.x[:5], self.x[5:], self.policy, kind), kind)
+
+    def apply_jump(self, jump: np.ndarray, kind: str) -> None:
+        """Add ``jump`` to the velocities now, recorded as an injection with its ΔV."""
         d, model = self.d, self.d.model
         q, dq = self.x[:5], self.x[5:]
         m_before = float(d.gc.swing_monitor(q, dq))
         V_before = float(model.energy(q, dq))
-        jump = d._injection(q, dq, self.policy, kind)
         x = np.r_[q, dq + jump]
         self.injections.append(Injection(
             t=float(self.t), dV=float(model.energy(q, x[5:])) - V_before, dq_jump=tuple(jump),
             kind=kind, monitor_before=m_before,
             monitor_after=float(d.gc.swing_monitor(q, x[5:]))))
         self.record(self.t, x)
+        self.m_last, self.run_length = self.injections[-1].monitor_after, 1
+
+    def branch(self, policy) -> "StepRun":
+        """A copy of this run from where it stands, to be advanced with ``policy`` (the
+        look-ahead's shots); this run is not changed."""
+        other = copy.copy(self)
+        other.ts, other.xs, other.injections = list(self.ts), list(self.xs), list(self.injections)
+        other.policy, other.heel = policy, None
+        other.status, other.reason = "max_time", f"no heel strike within {self.s.max_time} s"
+        return other
+
+    def adopt(self, other: "StepRun") -> None:
+        """Continue as ``other`` (a branch of this run), keeping this run's policy."""
+        policy = self.policy
+        self.__dict__.update(other.__dict__)
+        self.policy = policy
 
     # ------------------------------------------------------------------ run
     def run(self) -> None:
         """Start (injecting at rest or at an impasse), then advance until a stop."""
+        if self.schedule:
+            self.advance_to_end()
+            return
         try:
             ev = self.d._event_values(self.x)
             if (float(self.d.model.kinetic_energy(self.x[:5], self.x[5:])) < 1e-12
                     or abs(ev[3]) < self.policy.monitor_threshold):
                 self.inject("start")
+        except StepFailed as exc:
+            self.status, self.reason = "injection_failed", f"at t = {self.t:.6f} s: {exc}"
+            return
+        self.advance_to_end()
+
+    def advance_to_end(self) -> None:
+        """Advance until heel strike or a stop (failures end the run with a reason)."""
+        try:
             while self.t < self.s.max_time - 1e-12:
                 if self.advance():
                     break
@@ -73,14 +110,69 @@ class StepRun:
             self.status, self.reason = "injection_failed", f"at t = {self.t:.6f} s: {exc}"
 
     def advance(self) -> bool:
-        """One output interval; True when the step has ended."""
-        s, thr = self.s, self.policy.monitor_threshold
-        h = min(s.output_step, s.max_time - self.t)
+        """Several output intervals (up to the designer's ``max_run``) by one IDAS run;
+        True when the step has ended.
+
+        The event checks are those of :meth:`advance_one`, made on every output; an interval
+        with an event is handed to :meth:`event` from the output before it.  The run length
+        (a power of two) is half the predicted number of intervals before
+        |m| reaches the impasse threshold, from the trend of the last two outputs, because
+        a run that goes past an impasse fails, and a failed IDAS run is costly (about 10 ms
+        of convergence failures); a run that fails anyway is redone interval by interval."""
+        s = self.s
+        h = s.output_step
+        horizon = s.max_time
+        if self.schedule:
+            if self.schedule[0].t <= self.t + 1e-12:
+                inj = self.schedule.pop(0)
+                self.apply_jump(np.asarray(inj.dq_jump, float), inj.kind)
+                return False
+            horizon = min(horizon, self.schedule[0].t)
+            if horizon - self.t < h:
+                return self.advance_one(horizon - self.t)
+        left = int((horizon - self.t) / h + 1e-9)
+        n = min(self.run_length, self.d.max_run, left)
+        n = 1 << (n.bit_length() - 1) if n >= 1 else 0
+        if n <= 1:
+            return self.advance_one()
+        try:
+            xs = self.d._integrate_outputs(self.x, h, n)
+        except StepFailed:
+            self.run_length = 1
+            return self.advance_one()
+        es = self.d._event_values(xs)
+        for k in range(n):
+            jumps = len(self.injections)
+            if self.after_interval(xs[:, k], es[k], False, h):
+                return True
+            if len(self.injections) != jumps:
+                return False       # the state jumped: the rest of this run is stale
+        return False
+
+    def plan_run(self, m_prev: float, m_now: float) -> None:
+        """Set the next run length from |m| at the last two outputs (see :meth:`advance`)."""
+        thr = self.policy.monitor_threshold
+        if m_now >= m_prev:
+            self.run_length = self.d.max_run
+        else:
+            self.run_length = int(0.5 * (m_now - thr) / (m_prev - m_now))
+
+    def advance_one(self, h: float | None = None) -> bool:
+        """One output interval (or ``h``); True when the step has ended."""
+        s = self.s
+        h = min(s.output_step if h is None else h, s.max_time - self.t)
         try:
             x1 = self.d._integrate(self.x, h)[0]
             e1, failed = self.d._event_values(x1), False
         except StepFailed:
             x1, e1, failed = None, None, True
+        return self.after_interval(x1, e1, failed, h)
+
+    def after_interval(self, x1, e1, failed: bool, h: float) -> bool:
+        """Check one output interval that ends at x1 (event values e1): an event is located
+        and handled from the interval's start; otherwise x1 is recorded and the stops are
+        checked.  True when the step has ended."""
+        s, thr = self.s, self.policy.monitor_threshold
         candidates = []
         if failed or abs(e1[3]) < thr:
             candidates.append("impasse")
@@ -90,6 +182,8 @@ class StepRun:
             candidates.append("ground")
         if candidates:
             return self.event(candidates, h)
+        self.plan_run(abs(self.m_last), abs(e1[3]))
+        self.m_last = e1[3]
         self.record(self.t + h, x1)
         if e1[4] < s.min_hip_height:
             return self.stop("collapse", f"hip dropped below {s.min_hip_height} m at "
@@ -149,8 +243,19 @@ class StepRun:
         if self.n_impasse > p.max_injections:
             return self.stop("too_many_injections", f"more than {p.max_injections} impasse "
                              f"points by t = {self.t:.4f} s")
+        if p.policy == "fewest":
+            return self.look_ahead()
         self.inject("impasse")
         if sum(i.dV for i in self.injections) > s.max_energy_input:
             return self.stop("energy_limit", f"injected energy exceeded {s.max_energy_input} J "
                              f"by t = {self.t:.4f} s")
         return False
+
+    def look_ahead(self) -> bool:
+        """``fewest``: from this impasse on, the injections are chosen by shooting the rest
+        of the step (:func:`gaitopt.design.lookahead.choose_injections`)."""
+        from gaitopt.design.lookahead import choose_injections
+        chain = choose_injections(self)
+        self.adopt(chain[-1])
+        self.n_impasse = sum(1 for i in self.injections if i.kind == "impasse")
+        return True

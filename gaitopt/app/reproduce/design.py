@@ -30,8 +30,20 @@ def design_stage(ctx: ReproduceContext) -> None:
     rep.heading("Gait design from the constraint functions (§5.2)")
     rep.para("The constant-energy DAE (S1..S5 with Hurmuzlu's stabilisation) is integrated with "
              "SUNDIALS IDAS. It is singular at rest and runs into impasse points; gaitopt locates "
-             "each one and injects energy into the swing leg there (policy restore_monitor). "
-             "The start energy of each case was found by gaitopt's start-energy search.")
+             "each one and injects energy into the swing leg there. Policy fewest chooses each "
+             "mid-step injection by shooting the rest of the step (rules in "
+             "gaitopt.design.lookahead); restore_monitor, the policy before, jumps just far "
+             "enough from the singular set each time. The start energy of each case was found "
+             "by gaitopt's start-energy search for its policy (repeatability first, then the "
+             "least total input).")
+    policies = _policy_table(specs, designed)
+    rep.table(["case", "Vp [m/s]", "policy", "mid-step injections", "start input [J]",
+               "mid-step input [J]", "repeatability [rad]", "step period [s]", "wall time [s]"],
+              policies)
+    summary["design_policies"] = [dict(zip(
+        ["case", "speed", "policy", "mid_step_injections", "energy_input_start",
+         "energy_input_mid_step", "repeatability_error", "step_period", "wall_time_s"], r))
+        for r in policies]
     rep.table(["case", "Vp [m/s]", "status", "step period [s]", "start input [J]",
                "mid-step input [J]", "total input [J]", "repeatability error [rad]"],
               [[r["problem"], r["speed"], r["status"], r["step_period"], r["energy_input_start"],
@@ -52,9 +64,14 @@ def design_stage(ctx: ReproduceContext) -> None:
          verdict(all(r["energy_input_start"] > 0 for r in rows),
                  "the DAE is singular at rest (∂V/∂q̇ = D q̇ = 0), so it must be")],
         ["second, mid-step input only for fast walking", "yes",
-         ", ".join(f"{r['speed']}: {m:.1f} J" for r, m in zip(rows, mids)),
-         verdict(mids[0] < 0.1 * mids[-1], "gaitopt needs mid-step input at every speed: "
-                 "with S1-S4 held exactly, impasse points appear at all four speeds")],
+         ", ".join(f"{r['speed']}: {n} injections, {m:.1f} J" for r, m, n in zip(
+             rows, mids, [p[3] for p in policies if p[2] == "fewest"])),
+         verdict(mids[0] < 0.1 * mids[-1], "gaitopt needs mid-step input at every speed: with "
+                 "S1-S4 held exactly, impasse points appear at all four speeds. No start "
+                 "energy alone completes a step (a larger one flings the swing leg up), no "
+                 "single mid-step jump completes one, and a constant-energy arc from an "
+                 "impasse lifts the swing foot, so the look-ahead still needs 10-27 "
+                 "injections (the fewest it finds, an upper bound)")],
         ["energy input grows with speed", "yes",
          ", ".join(f"{r['energy_input']:.1f}" for r in rows) + " J",
          verdict(energy["energy_input_grows_with_speed"], "")],
@@ -66,3 +83,30 @@ def design_stage(ctx: ReproduceContext) -> None:
     rep.figure("design/thesis-case4/velocities.png", "Joint velocities, fast case (Fig. 5.8)")
     rep.figure("design/thesis-case4/stick.png", "Stick figure, fast case (Fig. 5.9)")
     ctx.designed, ctx.fast = designed, fast
+
+
+# start energies the start-energy search found for restore_monitor (gaitopt 0.4's files)
+RESTORE_MONITOR_START = {"thesis-case1": 3.633, "thesis-case2": 8.295,
+                         "thesis-case3": 8.295, "thesis-case4": 10.456}
+
+
+def _policy_table(specs, designed) -> list[list]:
+    """Per case: the file's policy (fewest) beside restore_monitor with its own start energy."""
+    from dataclasses import replace
+    from gaitopt.design.dae import GaitDesigner
+    from gaitopt.model.biped import BipedModel
+    rows = []
+    for spec, gait in zip(sorted(specs, key=lambda s: s.design.speed), designed):
+        model = BipedModel(spec.params)
+        old = GaitDesigner(model, spec.design, spec.integrator).design(
+            spec.initial.q, spec.initial.dq, replace(
+                spec.injection, policy="restore_monitor",
+                start_energy=RESTORE_MONITOR_START.get(spec.name, spec.injection.start_energy)))
+        for policy, g in ((spec.injection.policy, gait), ("restore_monitor", old)):
+            mids = [i for i in g.injections if i.kind == "impasse"]
+            rows.append([spec.name, spec.design.speed, policy, len(mids),
+                         g.injections[0].dV if g.injections else 0.0,
+                         sum(i.dV for i in mids),
+                         g.repeatability_error(model.R) if g.completed else None,
+                         g.step_period if g.completed else None, g.info["wall_time_s"]])
+    return rows

@@ -1,0 +1,219 @@
+"""The ``fewest`` injection policy: choose each mid-step injection by shooting the rest of
+the step (thesis ch. 3's energy inputs, with as few of them as the look-ahead can find).
+
+At an impasse point the constraint functions S1..S4 leave one swing-leg velocity
+direction δ free (eq. 3.17's direction: S1'..S4' do not change along it), so an
+injection is a jump c·δ and its size ΔE is the only choice; its sign is the one that
+moves the swing-leg rows away from parallel (|m| grows).  Every candidate is shot: the
+rest of the step is integrated with no further injection (the same IDAS runs, events and
+checks as the step itself), and the branch that is kept *is* the step's trajectory.
+
+The rules, at each impasse:
+
+2. **Finish.** Once the swing foot is ahead of the stance foot, shoot ``lookahead_count``
+   energies geometrically spaced in [``lookahead_max_energy``/256,
+   ``lookahead_max_energy``].  If some complete the step acceptably — a heel strike ahead
+   of the stance foot with a physical impact (positive normal impulse, old stance foot
+   lifting off), the swing knee never bent backward, the swing foot never in the ground
+   behind the stance foot — take the least such ΔE, refined by bisection to
+   ``REFINE_TOL``: the least input that ends the step with no further impasse.  (Behind
+   the stance foot no shot of the four thesis cases ever reached an admissible heel
+   strike, so none is tried there.)
+3. **Descend.** Otherwise take the largest ΔE whose arc ends at the next impasse with the
+   swing foot ahead of where it is now and on or below the straight line from here to the
+   landing point of a repeatable step (the mirror image of the start posture's swing
+   foot).  A larger injection makes a longer arc but lifts the swing foot (the swing leg
+   carries the energy the rising body needs, eq. 3.5 keeps the total constant), and a
+   foot that is too high cannot come down again without more impasses; the line keeps
+   the foot on its way down.  The search starts at the previous impasse's ΔE, brackets
+   by factors of ``BRACKET_FACTOR`` and bisects ``BOUNDARY_ITERATIONS`` times.
+4. **Hug.** When rule 3 is stuck (no ΔE leads on), go back to the latest impasse from
+   which hugging the singular set reaches an acceptable heel strike — the least jump that
+   restores |m| to ``monitor_target`` (the ``restore_monitor`` jump), with rule 2 at every
+   impasse — found by bisection over the impasses of the chain, and continue so.
+
+This is a greedy search with backtracking, not an exhaustive one: it can miss a schedule
+with fewer injections, and says so (``gaitopt.design.lookahead``'s count is an upper bound
+on the least number of mid-step injections).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from gaitopt.design.step_run import StepFailed, StepRun
+
+REFINE_TOL = 0.01           # relative bracket width of the bisection (rule 2)
+BOUNDARY_ITERATIONS = 6     # bisection steps to the largest admissible energy (rule 3)
+BRACKET_FACTOR = 1.5        # bracketing steps of rule 3's search
+
+
+def acceptable(run: StepRun) -> bool:
+    """A branch that ended in an admissible heel strike (the checks of rule 2)."""
+    return run.status == "heel_strike" and run.heel is not None and run.heel.physical
+
+
+class Shooter:
+    """Shots from one impasse: ``shoot(ΔE)`` is the branch with that injection, run on to
+    its end with no further injection (memoised)."""
+
+    def __init__(self, run: StepRun):
+        self.run = run
+        self.q, self.dq = run.x[:5].copy(), run.x[5:].copy()
+        self.sign = run.d._growth_sign(self.q, self.dq)
+        self.none = replace(run.policy, policy="none")
+        self.shots: dict[float, StepRun] = {}
+        self.foot = run.d._event_values(run.x)[:2]
+
+    def shoot(self, energy: float) -> StepRun:
+        if energy not in self.shots:
+            branch = self.run.branch(self.none)
+            branch.stats["shots"] += 1
+            branch.apply_jump(self.run.d._jump_for_energy(self.q, self.dq, energy, self.sign),
+                              "impasse")
+            branch.advance_to_end()
+            self.shots[energy] = branch
+        return self.shots[energy]
+
+
+def _finish(sh: Shooter) -> StepRun | None:
+    """Rule 2: the least energy that completes the step acceptably, or None."""
+    p = sh.run.policy
+    if sh.foot[0] <= 0:
+        return None
+    grid = p.lookahead_max_energy * np.geomspace(1 / 256, 1.0, p.lookahead_count)
+    done = [i for i, E in enumerate(grid) if acceptable(sh.shoot(float(E)))]
+    if not done:
+        return None
+    i = done[0]
+    if i == 0:
+        return sh.shoot(float(grid[0]))
+    lo, hi = float(grid[i - 1]), float(grid[i])
+    while hi - lo > REFINE_TOL * hi:
+        mid = math.sqrt(lo * hi)
+        if acceptable(sh.shoot(mid)):
+            hi = mid
+        else:
+            lo = mid
+    return sh.shoot(hi)
+
+
+def _descend(sh: Shooter, start: float) -> tuple[StepRun, float] | None:
+    """Rule 3: the branch with the largest admissible energy and that energy, or None."""
+    d, p = sh.run.d, sh.run.policy
+    x_now, y_now = (float(v) for v in sh.foot)
+    x_land = -float(sh.run.foot_start[0])
+    e_min, e_max = p.lookahead_max_energy / 256, p.lookahead_max_energy
+
+    def below(energy: float) -> bool:
+        b = sh.shoot(energy)
+        if b.status != "impasse":
+            return False
+        x, y = (float(v) for v in d._event_values(b.x)[:2])
+        if x <= x_now:
+            return False
+        return x >= x_land or y <= y_now * (x_land - x) / max(x_land - x_now, 1e-9)
+
+    E = min(max(start, e_min), e_max)
+    if below(E):
+        lo, hi = E, E * BRACKET_FACTOR
+        while hi <= e_max and below(hi):
+            lo, hi = hi, hi * BRACKET_FACTOR
+        if hi > e_max:
+            return sh.shoot(lo), lo
+    else:
+        lo, hi = E / BRACKET_FACTOR, E
+        while lo >= e_min and not below(lo):
+            lo, hi = lo / BRACKET_FACTOR, lo
+        if lo < e_min:
+            return None
+    for _ in range(BOUNDARY_ITERATIONS):
+        mid = math.sqrt(lo * hi)
+        if below(mid):
+            lo = mid
+        else:
+            hi = mid
+    return sh.shoot(lo), lo
+
+
+def _hug(run: StepRun) -> StepRun | None:
+    """Rule 4's jump (``restore_monitor``), shot to its end; None unless the branch ends at
+    an impasse or in an acceptable heel strike."""
+    d, p = run.d, run.policy
+    try:
+        jump = d._injection(run.x[:5], run.x[5:], replace(p, policy="restore_monitor"),
+                            "impasse")
+    except StepFailed:
+        return None
+    branch = run.branch(replace(p, policy="none"))
+    branch.stats["shots"] += 1
+    branch.apply_jump(jump, "impasse")
+    branch.advance_to_end()
+    return branch if branch.status == "impasse" or acceptable(branch) else None
+
+
+def _mid_step(run: StepRun) -> int:
+    return sum(1 for i in run.injections if i.kind == "impasse")
+
+
+def _hug_to_end(here: StepRun) -> list[StepRun] | None:
+    """Rules 2 and 4 from ``here`` on: the branches to an acceptable heel strike, or None
+    when the hug is stuck or needs more than ``max_injections``."""
+    chain: list[StepRun] = []
+    while _mid_step(here) < here.policy.max_injections:
+        done = _finish(Shooter(here))
+        if done is not None:
+            return chain + [done]
+        nxt = _hug(here)
+        if nxt is None:
+            return None
+        chain.append(nxt)
+        if acceptable(nxt):
+            return chain
+        here = nxt
+    return None
+
+
+def choose_injections(run: StepRun) -> list[StepRun]:
+    """The branches (finished :class:`StepRun`\\ s, policy ``none``) that the look-ahead
+    keeps from the impasse where ``run`` stands, in order: each but the last ends at the
+    next impasse, the last in an acceptable heel strike.  Raises StepFailed when no rule
+    leads on."""
+    p = run.policy
+    nodes, energy = [run], p.lookahead_max_energy / 16
+    while _mid_step(nodes[-1]) < p.max_injections:
+        sh = Shooter(nodes[-1])
+        done = _finish(sh)
+        if done is not None:
+            return nodes[1:] + [done]
+        nxt = _descend(sh, energy)
+        if nxt is None:
+            break
+        nodes.append(nxt[0])
+        energy = nxt[1]
+    stuck_at = nodes[-1].t
+    # rule 4: the latest impasse from which hugging succeeds (bisection; the first impasse
+    # is tried last, since hugging from there is the restore_monitor policy itself)
+    found: dict[int, list[StepRun] | None] = {}
+
+    def hug_from(j: int) -> list[StepRun] | None:
+        if j not in found:
+            found[j] = _hug_to_end(nodes[j])
+        return found[j]
+
+    lo, hi = 0, len(nodes) - 1
+    if hug_from(hi) is not None:
+        return nodes[1:hi + 1] + hug_from(hi)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if hug_from(mid) is not None:
+            lo = mid
+        else:
+            hi = mid
+    if hug_from(lo) is not None:
+        return nodes[1:lo + 1] + hug_from(lo)
+    raise StepFailed(f"the look-ahead is stuck at the impasse at t = {stuck_at:.4f} s (no "
+                     f"injection up to {p.lookahead_max_energy} J leads on) and hugging the "
+                     "singular set from the earlier impasses does not reach a heel strike")

@@ -1,0 +1,149 @@
+"""The ``fewest`` injection policy (look-ahead) and the fast step integration.
+
+Tolerances: the fast and the previous implementation agree to 1e-7 s in the step period and
+1e-7 rad in the heel-strike posture (IDAS rtol = atol = 1e-10, restarted at different
+points); energy jumps from the V samples to 1e-9 J.
+"""
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gaitopt.app.spec import load_problem
+from gaitopt.design import lookahead
+from gaitopt.design.dae import GaitDesigner
+from gaitopt.model.biped import BipedModel
+
+PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+# the start energies the start-energy search found for restore_monitor (gaitopt 0.4's files)
+RESTORE_MONITOR_START = {1: 3.633, 2: 8.295, 3: 8.295, 4: 10.456}
+
+
+def _case(k: int):
+    spec = load_problem(PROBLEMS / f"thesis-case{k}.toml")
+    model = BipedModel(spec.params)
+    return spec, model, GaitDesigner(model, spec.design, spec.integrator)
+
+
+def _mid(gait) -> int:
+    return sum(1 for i in gait.injections if i.kind == "impasse")
+
+
+@pytest.fixture(scope="module")
+def fast_case():
+    spec, model, designer = _case(4)
+    return spec, model, designer, designer.design(np.array(spec.initial.q), None, spec.injection)
+
+
+def _check_admissible(gait, model) -> None:
+    """The checks of an accepted step, by expressions other than the policy's: the impact
+    impulse from the model's impact map, the knee and foot from the samples."""
+    assert gait.status == "heel_strike"
+    hs = gait.heel_strike
+    _, F, v_old = (np.array(v).ravel() for v in model.impact_full(hs.q, hs.dq_minus))
+    assert F[1] > 0 and v_old[1] > 0                  # pushes up; old stance foot lifts off
+    assert gait.q[:, 4].min() >= 0                     # swing knee never bent backward
+    assert gait.foot[1:-1, 1].min() > 0                # foot above the ground until the strike
+    assert np.array(model.swing_foot(hs.q)).ravel()[0] > 0
+
+
+def _both_policies(k: int):
+    """Case k designed with its file's policy (fewest) and with restore_monitor."""
+    spec, model, designer = _case(k)
+    q0 = np.array(spec.initial.q)
+    new = designer.design(q0, None, spec.injection)
+    old = designer.design(q0, None, replace(spec.injection, policy="restore_monitor",
+                                             start_energy=RESTORE_MONITOR_START[k]))
+    assert spec.injection.policy == "fewest"
+    assert old.completed and new.completed
+    assert _mid(new) <= _mid(old)
+    return model, new, old
+
+
+@pytest.mark.parametrize("k", [1, 4])
+def test_fewest_needs_no_more_mid_step_injections_than_restore_monitor(k):
+    model, new, old = _both_policies(k)
+    assert _mid(new) < 0.5 * _mid(old)                 # and far fewer (16 vs 46, 10 vs 39)
+    _check_admissible(new, model)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("k", [2, 3])
+def test_fewest_medium_speeds(k):
+    model, new, old = _both_policies(k)
+    assert new.repeatability_error(model.R) < old.repeatability_error(model.R)
+    _check_admissible(new, model)
+
+
+def test_reported_input_is_the_sum_of_the_energy_jumps(fast_case):
+    """The jumps read off the V samples (the two samples at each injection time), not the
+    recorded dV; their sum is what the summary reports as energy_input."""
+    _, _, _, gait = fast_case
+    jumps = []
+    for inj in gait.injections:
+        k = np.nonzero(gait.t == inj.t)[0]
+        jumps.append(gait.V[k[-1]] - gait.V[k[0]])
+    assert all(j > 0 for j in jumps)
+    assert sum(jumps) == pytest.approx(gait.energy_input, abs=1e-9)
+    assert gait.V[-1] - gait.V[0] == pytest.approx(sum(jumps), abs=1e-6)   # none elsewhere
+
+
+def test_fast_case_walks_like_the_thesis(fast_case):
+    spec, model, _, gait = fast_case
+    _check_admissible(gait, model)
+    assert gait.step_period == pytest.approx(0.32, abs=0.02)
+    assert gait.repeatability_error(model.R) < 0.02
+
+
+def test_look_ahead_never_accepts_an_inadmissible_heel_strike(monkeypatch):
+    """With every impact declared non-physical, no branch is acceptable: the step must end
+    without a heel strike, saying why."""
+    spec, model, designer = _case(4)
+    real = designer._heel_strike
+
+    def unphysical(t, x):
+        return replace(real(t, x), physical=False, reason="test: declared non-physical")
+    monkeypatch.setattr(designer, "_heel_strike", unphysical)
+    gait = designer.design(np.array(spec.initial.q), None, spec.injection)
+    assert gait.status != "heel_strike" or not gait.heel_strike.physical
+    assert gait.status == "injection_failed" and "look-ahead" in gait.reason
+
+
+def test_acceptable_rejects_each_failed_check(fast_case):
+    _, _, designer, gait = fast_case
+
+    class Branch:
+        def __init__(self, status, physical):
+            self.status = status
+            self.heel = None if physical is None else type("H", (), {"physical": physical})()
+    assert lookahead.acceptable(Branch("heel_strike", True))
+    assert not lookahead.acceptable(Branch("heel_strike", False))
+    for status in ("knee_hyperextension", "foot_scuff", "foot_too_high", "impasse", "max_time"):
+        assert not lookahead.acceptable(Branch(status, True))
+
+
+def test_fast_integration_gives_the_previous_gait():
+    """The compiled DAE with IDAS runs over several outputs against the in-process DAE
+    restarted at every output (the implementation before), same policy and start."""
+    spec, model, fast = _case(4)
+    slow = GaitDesigner(model, spec.design, spec.integrator, fast=False)
+    pol = replace(spec.injection, policy="restore_monitor", start_energy=10.456)
+    q0 = np.array(spec.initial.q)
+    a, b = fast.design(q0, None, pol), slow.design(q0, None, pol)
+    assert len(a.injections) == len(b.injections) == 40
+    assert a.step_period == pytest.approx(b.step_period, abs=1e-7)
+    np.testing.assert_allclose(a.heel_strike.q, b.heel_strike.q, atol=1e-7)
+    np.testing.assert_allclose([i.t for i in a.injections], [i.t for i in b.injections],
+                               atol=1e-7)
+
+
+def test_replay_of_a_schedule_follows_the_design(fast_case):
+    """Replaying the designed injections (at their times, no policy) reaches the same heel
+    strike; the constant-energy arcs near the singular set amplify differences (about 1.5x
+    per arc), so the agreement is 1e-5 s, not the integrator's 1e-10."""
+    spec, _, designer, gait = fast_case
+    again = designer.replay(np.array(spec.initial.q), None, gait.injections)
+    assert again.status == "heel_strike"
+    assert again.step_period == pytest.approx(gait.step_period, abs=1e-5)
+    assert len(again.injections) == len(gait.injections)
