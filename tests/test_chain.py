@@ -154,6 +154,11 @@ def test_every_robot_file_is_physical(path, rng):
         L0 = float(m.angular_momentum(th, dth, foot))
         tp, dtp = (np.array(v).ravel() for v in m.transition(th, dth))
         assert abs(float(m.angular_momentum(tp, dtp, [0.0, 0.0])) - L0) < 1e-9 * max(1, abs(L0))
+        # plastic: the new stance foot is at rest after the impact (the old stance foot's
+        # velocity plus the pinned chain's swing-foot velocity, not the impact's Jacobian)
+        dth_plus, _, v_old = (np.array(v).ravel() for v in m.impact(th, dth))
+        v_new = v_old + np.array(m.swing_foot_velocity(th, dth_plus)).ravel()
+        assert np.abs(v_new).max() < 1e-9 * max(1.0, np.abs(dth).max())
 
 
 def test_the_thesis_robot_file_is_the_builtin_model(rng):

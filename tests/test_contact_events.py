@@ -179,3 +179,21 @@ def test_fixed_step_loop_is_within_its_stated_accuracy_of_dop853(model, solved):
                         Uncertainty.case("40"), SimulationSettings(substeps=1)).run(2)
     # the comparison can tell integrators apart: one RK4 step per period is further off
     assert np.abs(coarse.heel_strike_states - ref).max() > 2 * d.max()
+
+
+def test_tracking_error_and_energy_by_hand(model, solved):
+    """Eq. (5.1)'s per-sample error is Σ_j |q_j - q_dj| of the stored states and
+    references; the energy consumed ∫|τ·q̇| dt agrees with the trapezoid rule on the same
+    samples (to 2 %: the loop integrates per control period) and exceeds the net work."""
+    _, res = solved
+    cl = ClosedLoop(model, load_controller("controllers/ctc.toml"), res.gait,
+                    Uncertainty.case("40"))
+    sim = cl.run(2)
+    np.testing.assert_allclose(sim.error, np.abs(sim.q - sim.q_d).sum(axis=1), atol=1e-12)
+    assert sim.error.max() > 1e-4                                  # there is an error
+    power = np.sum(sim.tau * sim.dq, axis=1)
+    t, p = sim.t, np.abs(power)
+    by_hand = float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t)))
+    assert sim.metrics["energy_consumed"] == pytest.approx(by_hand, rel=0.02)
+    net = abs(float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(t))))
+    assert sim.metrics["energy_consumed"] > 1.2 * net

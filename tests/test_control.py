@@ -78,7 +78,8 @@ def test_eta_from_the_bound_keeps_r_in_the_boundary_layer_under_40(model, smooth
     np.testing.assert_allclose(d.eta, spec.eta_safety * d.model_error_bound + spec.eta_floor)
     mu = d.model_error_bound / d.eta
     assert np.all(mu < 1)
-    beta = np.log((1 + mu) / (1 - mu)) / (2 * spec.alpha)
+    beta = np.arctanh(mu) / spec.alpha                 # = ln((1+μ)/(1-μ)) / (2α)
+    np.testing.assert_allclose(d.boundary_layer, beta, rtol=1e-12)
     q0, dq0, _ = smooth_gait.sample(0.0)
     ts, xs, zs = run_phase(cl, np.r_[q0 + 0.002, dq0 + 0.02], 0.7 * smooth_gait.step_period,
                            spec.control_period)
@@ -251,3 +252,23 @@ def _with_first_inertia(params, I0):
     from dataclasses import replace
     from gaitopt import BipedModel
     return BipedModel(replace(params, I=(I0, *params.I[1:])))
+
+
+def test_sliding_surface_and_torque_by_hand(model, rng):
+    """The SMC law's r and τ against eq. (4.12) and (4.17) written out in NumPy, with a
+    nonzero integral state z and an estimate that differs from the true model."""
+    from gaitopt.control import control_law
+    spec = parse_controller({"controller": {"kind": "smc", "lambda": 7.0, "alpha": 0.3,
+                                            "eta": [11.0, 12.0, 13.0, 14.0, 15.0]}}, "smc.toml")
+    law = control_law(spec, model)
+    q, dq, z = rng.uniform(-0.3, 0.3, 5), rng.uniform(-1, 1, 5), rng.uniform(-0.05, 0.05, 5)
+    qd, dqd, ddqd = rng.uniform(-0.3, 0.3, 5), rng.uniform(-1, 1, 5), rng.uniform(-3, 3, 5)
+    tau, dz, r = (np.array(v).ravel() for v in law(q, dq, z, qd, dqd, ddqd))
+    lam, e, de = 7.0, q - qd, dq - dqd
+    r_hand = de + 2 * lam * e + lam ** 2 * z
+    np.testing.assert_allclose(r, r_hand, atol=1e-12)
+    np.testing.assert_allclose(dz, e, atol=1e-14)
+    D = np.array(model.mass_matrix(q))
+    hG = np.array(model.inverse_dynamics(q, dq, np.zeros(5))).ravel()     # h + G
+    tau_hand = D @ (ddqd - 2 * lam * de - lam ** 2 * e) + hG - np.r_[11:16] * np.tanh(0.3 * r_hand)
+    np.testing.assert_allclose(tau, tau_hand, rtol=1e-10, atol=1e-9)

@@ -183,9 +183,26 @@ def test_step_that_cannot_complete_stops_with_reason(model):
 
 
 def test_gait_sample_interpolates(fast_gait):
-    q, dq, ddq = fast_gait.sample(np.array([0.0, 0.1, fast_gait.step_period]))
-    assert q.shape == (3, 5)
-    np.testing.assert_allclose(q[-1], fast_gait.q[-1])
+    """Between samples: the midpoint value is the mean of its neighbours (linear
+    interpolation), and it agrees with a Hermite cubic from the neighbours' q and dq to
+    within the linear interpolant's error bound h²/8 max|q''| (the stored ddq, with 50 %
+    margin for its change over the interval); at an injection the post-jump velocity is
+    returned."""
+    t, q, dq = fast_gait.t, fast_gait.q, fast_gait.dq
+    ks = [k for k in range(1, len(t) - 1, 7) if t[k + 1] > t[k] > t[k - 1]]
+    mid = 0.5 * (t[ks] + t[np.array(ks) + 1])
+    qs, dqs, _ = fast_gait.sample(mid)
+    for j, k in enumerate(ks):
+        np.testing.assert_allclose(qs[j], 0.5 * (q[k] + q[k + 1]), atol=1e-12)
+        h = t[k + 1] - t[k]
+        hermite = 0.5 * (q[k] + q[k + 1]) + h / 8 * (dq[k] - dq[k + 1])
+        bound = 1.5 * h ** 2 / 8 * np.maximum(np.abs(fast_gait.ddq[k]),
+                                              np.abs(fast_gait.ddq[k + 1])) + 1e-9
+        assert np.all(np.abs(qs[j] - hermite) <= bound)
+    inj = fast_gait.injections[1]
+    k = np.nonzero(t == inj.t)[0]
+    np.testing.assert_allclose(fast_gait.sample(inj.t)[1], dq[k[-1]], atol=1e-12)
+    assert np.abs(dq[k[-1]] - dq[k[0]]).max() > 0.1       # the jump is really there
 
 
 def test_S4_started_off_its_manifold_decays_as_the_stabilisation_prescribes(model):
@@ -209,3 +226,36 @@ def test_S4_started_off_its_manifold_decays_as_the_stabilisation_prescribes(mode
     t = gait.t
     expected = S4[0] * np.exp(-d.alpha * t / 2) * (np.cos(w * t) + d.alpha / (2 * w) * np.sin(w * t))
     np.testing.assert_allclose(S4, expected, atol=1e-6 * abs(S4[0]) + 1e-9)
+
+
+def test_S1_started_off_its_manifold_decays_as_the_stabilisation_prescribes(model):
+    """Start with the torso tilted 0.02 rad (θ3 = q0 - q1 - q2 from the joint angles, not
+    the constraint Function): S1'' + α S1' + β S1 = 0 from S1'(0) = 0 (the start jump moves
+    only the swing leg), so θ3(t) = θ3(0) e^{-αt/2} (cos ωt + α/(2ω) sin ωt)."""
+    from dataclasses import replace
+    spec = load_problem("problems/thesis-case4.toml")
+    q0 = np.array(spec.initial.q) + np.r_[0, 0, 0.02, 0, 0]
+    d = spec.design
+    gait = GaitDesigner(model, d, spec.integrator).design(
+        q0, np.zeros(5), replace(spec.injection, policy="restore_monitor", start_energy=10.456))
+    assert gait.t[-1] > 0.1
+    th3 = gait.q[:, 0] - gait.q[:, 1] - gait.q[:, 2]
+    assert abs(th3[0]) > 1e-2
+    w = np.sqrt(d.beta - d.alpha ** 2 / 4)
+    t = gait.t
+    expected = th3[0] * np.exp(-d.alpha * t / 2) * (np.cos(w * t) + d.alpha / (2 * w) * np.sin(w * t))
+    np.testing.assert_allclose(th3, expected, atol=1e-6 * abs(th3[0]) + 1e-9)
+
+
+def test_start_search_score_rejects_each_failed_check(fast_gait, model):
+    """The start-energy search's score: finite for the good step, inf once its swing knee
+    bends backward, its impact is unphysical, or it has no heel strike."""
+    from dataclasses import replace
+    from gaitopt.design.start_energy import _score
+    assert np.isfinite(_score(fast_gait, model.R))
+    q = fast_gait.q.copy()
+    q[len(q) // 2, 4] = -0.01
+    assert _score(replace(fast_gait, q=q), model.R) == float("inf")
+    bad_hs = replace(fast_gait.heel_strike, physical=False)
+    assert _score(replace(fast_gait, heel_strike=bad_hs), model.R) == float("inf")
+    assert _score(replace(fast_gait, status="impasse", heel_strike=None), model.R) == float("inf")

@@ -95,12 +95,21 @@ def test_new_swing_foot_sits_where_old_stance_foot_was(model, rng):
     np.testing.assert_allclose(np.array(model.swing_foot(q_plus)).ravel(), -foot, atol=1e-14)
 
 
-def test_transition_velocity_is_impact_then_relabel(model, rng):
-    q, dq = heel_strike_state(model, rng)
-    q_plus, dq_plus = (np.array(x).ravel() for x in model.transition(q, dq))
-    dq_imp = np.array(model.impact(q, dq)).ravel()
-    np.testing.assert_allclose(q_plus, model.R @ q, atol=1e-15)
-    np.testing.assert_allclose(dq_plus, model.R @ dq_imp, atol=1e-13)
+def test_transition_is_the_post_impact_motion_seen_from_the_new_stance_foot(model, rng):
+    """Not against relabel(impact) (how it is built): after the transition the pinned
+    model at (q⁺, q̇⁺) moves like the free body just after the impact.  Its swing foot (the
+    old stance foot) has the impact's old-stance-foot velocity, and its kinetic energy is
+    the flight model's ½ ẋᵀ D_a ẋ with ẋ = (M q̇⁺_old, v_old)."""
+    for _ in range(3):
+        q, dq = heel_strike_state(model, rng)
+        q_plus, dq_plus = (np.array(x).ravel() for x in model.transition(q, dq))
+        dq_imp, _, v_old = (np.array(x).ravel() for x in model.impact_full(q, dq))
+        np.testing.assert_allclose(np.array(model.swing_foot_velocity(q_plus, dq_plus)).ravel(),
+                                   v_old, atol=1e-10)
+        xa = np.r_[model.M @ q, 0.0, 0.0]
+        dxa = np.r_[model.M @ dq_imp, v_old]
+        K_flight = 0.5 * dxa @ np.array(model.flight_mass_matrix(xa)) @ dxa
+        assert float(model.kinetic_energy(q_plus, dq_plus)) == pytest.approx(K_flight, rel=1e-10)
 
 
 def test_relabelled_potential_energy_is_measured_from_the_new_stance_foot(model, rng):

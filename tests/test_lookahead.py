@@ -86,6 +86,14 @@ def test_reported_input_is_the_sum_of_the_energy_jumps(fast_case):
         jumps.append(gait.V[k[-1]] - gait.V[k[0]])
     assert all(j > 0 for j in jumps)
     assert sum(jumps) == pytest.approx(gait.energy_input, abs=1e-9)
+    # and each by the quadratic form of the mass matrix (not the energy Function):
+    # ΔK = Δq̇ᵀ D q̇⁻ + ½ Δq̇ᵀ D Δq̇, the posture (so P) unchanged
+    model = fast_case[1]
+    for inj, jump in zip(gait.injections, jumps):
+        k = np.nonzero(gait.t == inj.t)[0]
+        D = np.array(model.mass_matrix(gait.q[k[0]]))
+        d = gait.dq[k[-1]] - gait.dq[k[0]]
+        assert d @ D @ gait.dq[k[0]] + 0.5 * d @ D @ d == pytest.approx(jump, rel=1e-9, abs=1e-9)
     assert gait.V[-1] - gait.V[0] == pytest.approx(sum(jumps), abs=1e-6)   # none elsewhere
 
 

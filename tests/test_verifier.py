@@ -71,7 +71,23 @@ def test_friction_is_checked_against_the_problems_cone(model, solved):
     _, ver = verify_solution(model, nlp.layout, nlp.spec, res.w)
     tight = replace(nlp.spec, friction=0.5 * ver.friction_ratio_max)
     _, bad = verify_solution(model, nlp.layout, tight, res.w)
-    assert not bad.passed and any("friction" in f for f in bad.failures)
+    assert not bad.passed and any("stance-foot friction ratio" in f for f in bad.failures)
+
+
+def test_impulse_friction_is_checked_apart_from_the_stance_force(model, solved):
+    """μ between the impulse's ratio and the stance force's: only the impact check fails."""
+    nlp, res = solved
+    _, ver = verify_solution(model, nlp.layout, nlp.spec, res.w)
+    F = np.asarray(res.gait.heel_strike.impulse)
+    ratio = abs(F[0]) / F[1]
+    if not ratio < ver.friction_ratio_max:
+        pytest.skip("the impulse ratio is not below the stance-force ratio for this gait")
+    mid = replace(nlp.spec, friction=0.5 * (ratio + ver.friction_ratio_max))
+    _, bad = verify_solution(model, nlp.layout, mid, res.w)
+    assert any("stance-foot friction ratio" in f for f in bad.failures)
+    low = replace(nlp.spec, friction=0.5 * ratio)
+    _, worse = verify_solution(model, nlp.layout, low, res.w)
+    assert any("impulse outside the friction cone" in f for f in worse.failures)
 
 
 def test_the_verifier_uses_the_fine_grid_not_only_the_mesh_points(model, solved):

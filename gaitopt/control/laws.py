@@ -36,11 +36,13 @@ GAIN_NAMES = ("lambda", "alpha", "eta_0", "eta_1", "eta_2", "eta_3", "eta_4")
 
 def gain_vector(spec: ControllerSpec, eta: np.ndarray | None = None) -> np.ndarray:
     """The ``gains`` input of :func:`parametric_law` for a controller and its η [N m]
-    (``hzd_io``: K_P, K_D, ε, then zeros)."""
+    (by default the file's η when it gives numbers; ``hzd_io``: K_P, K_D, ε, then zeros)."""
     if spec.kind == "hzd_io":
         return np.r_[spec.kp, spec.kd, spec.epsilon, np.zeros(4)]
-    eta = np.zeros(5) if eta is None else np.asarray(eta, float)
-    return np.r_[spec.lam, spec.alpha, eta]
+    if eta is None:          # the file's numbers; none (auto, or CTC): zeros
+        given = spec.eta if isinstance(spec.eta, (tuple, list)) else None
+        eta = np.zeros(5) if given is None else np.broadcast_to(np.asarray(given, float), (5,))
+    return np.r_[spec.lam, spec.alpha, np.asarray(eta, float)]
 
 
 def parametric_law(kind: str, estimated: BipedModel, torque_limit: float = float("inf"),

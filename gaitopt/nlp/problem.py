@@ -319,12 +319,17 @@ class GaitNLP:
         return L.pack(v["T"], v["q"], v["dq"], v["ddq"], v["tau"], v["impact_velocity"],
                       v["impulse"], np.maximum(np.hstack(cols), 0.0), v["params"])
 
-    def worst_violation(self, w: np.ndarray, p: np.ndarray) -> tuple[str, float]:
+    def violations(self, w: np.ndarray, p: np.ndarray | None = None) -> dict[str, float]:
+        """The largest bound violation of each named constraint group at (w, p)."""
+        p = self.targets() if p is None else p
         gv = np.array(self._g_fun(w, p)).ravel()
         viol = np.maximum(self.lbg - gv, 0) + np.maximum(gv - self.ubg, 0)
+        return {name: float(viol[start:start + n].max()) if n else 0.0
+                for name, start, n in self._groups}
+
+    def worst_violation(self, w: np.ndarray, p: np.ndarray) -> tuple[str, float]:
         worst = ("none", 0.0)
-        for name, start, n in self._groups:
-            v = float(viol[start:start + n].max()) if n else 0.0
+        for name, v in self.violations(w, p).items():
             if v > worst[1]:
                 worst = (name, v)
         return worst
