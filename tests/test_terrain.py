@@ -6,6 +6,8 @@ power on the fine grid), static identities 1e-12.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -14,6 +16,8 @@ from gaitopt.control import ClosedLoop, ControllerSpec, Uncertainty
 from gaitopt.model.biped import BipedModel
 from gaitopt.nlp.solve import solve_problem
 from test_control import SMOOTH
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def slope_gait(slope: float):
@@ -81,3 +85,33 @@ def test_a_gait_file_keeps_its_slope(on_slope, tmp_path):
     write_gait(tmp_path / "gait.npz", gait, model.params)
     back = read_gait(tmp_path / "gait.npz")
     assert back.info["slope"] == slope and gait_model(back).slope == slope
+
+
+def test_compass_gait_walks_down_stairs(tmp_path):
+    """Stairs on level ground (problems/compass-gait-stairs.toml): a fixed point to 1e-10
+    whose heel strike is at the stair's height, and — by energy, not by the map — the
+    kinetic energy the impact takes equals the potential energy one stair gives,
+    M g |h| (passive: energy is conserved between impacts)."""
+    import json
+    from gaitopt.app.cli import main
+    from gaitopt.analysis.passive import PassiveStepMap
+    from gaitopt.model.chain import ChainModel, load_chain
+    out = tmp_path / "stairs"
+    assert main(["limit-cycle", str(ROOT / "problems/compass-gait-stairs.toml"), "--out",
+                 str(out), "-q"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["stable"] and s["residual"] < 1e-10 and s["step_height"] == -0.028
+    spec = load_chain(ROOT / "problems/robots/compass-gait.toml")
+    model = ChainModel(spec, 0.0)
+    P = PassiveStepMap(model, step_height=-0.028)
+    x, T, n = np.array(s["fixed_point"]), s["step_period"], spec.n
+    xT = np.array(P.flow(x, T)).ravel()
+    foot = np.array(model.swing_foot(xT[:n])).ravel()
+    assert foot[1] == pytest.approx(-0.028, abs=1e-10) and foot[0] == pytest.approx(
+        s["step_length"], abs=1e-12)
+    K_minus = float(model.energy(xT[:n], xT[n:]) - model.energy(xT[:n], 0 * xT[n:]))
+    q_plus, dq_plus = (np.array(v).ravel() for v in model.transition(xT[:n], xT[n:]))
+    K_plus = float(model.energy(q_plus, dq_plus) - model.energy(q_plus, 0 * dq_plus))
+    mass = sum(link.m for link in spec.links) + spec.hip_mass + 2 * spec.foot_mass
+    assert mass == pytest.approx(spec.total_mass)
+    assert K_minus - K_plus == pytest.approx(mass * spec.g * 0.028, rel=1e-8)

@@ -1,4 +1,4 @@
-"""Passive walking down a slope: the step map of an unactuated chain biped, its fixed
+"""Passive walking down a slope or down stairs: the step map of an unactuated chain biped, its fixed
 point (the passive limit cycle) and Floquet multipliers by CVODES sensitivities.
 
 The state just after a heel strike x⁺ = (θ, θ̇) is integrated with τ = 0 for a time T
@@ -42,6 +42,7 @@ class LimitCycle:
         speed: step_length / step_period.
         newton_iterations: Newton steps taken.
         slope: γ [rad].
+        step_height: height of each stair [m] (negative: down), 0 without stairs.
     """
 
     fixed_point: np.ndarray
@@ -52,6 +53,7 @@ class LimitCycle:
     speed: float
     newton_iterations: int
     slope: float
+    step_height: float = 0.0
 
     @property
     def spectral_radius(self) -> float:
@@ -66,7 +68,8 @@ class LimitCycle:
                 "multipliers": [[float(m.real), float(m.imag)] for m in self.multipliers],
                 "spectral_radius": self.spectral_radius, "stable": self.stable,
                 "step_period": self.step_period, "step_length": self.step_length,
-                "speed": self.speed, "slope": self.slope, "residual": self.residual,
+                "speed": self.speed, "slope": self.slope, "step_height": self.step_height,
+                "residual": self.residual,
                 "newton_iterations": self.newton_iterations}
 
 
@@ -74,8 +77,13 @@ class PassiveStepMap:
     """The step map of an unactuated chain model (built once: the flow with sensitivities,
     the guard and the impact as CasADi Functions)."""
 
-    def __init__(self, model: ChainModel, tol: float = 1e-14):
+    def __init__(self, model: ChainModel, tol: float = 1e-14, step_height: float = 0.0):
+        """``step_height``: stairs, each ``step_height`` m above the last along the slope's
+        normal (negative: down); the heel strike is y_foot = step_height.  The dynamics,
+        the impact and the relabelling do not change (coordinates are relative to the
+        stance foot)."""
         self.model = model
+        self.step_height = h_step = float(step_height)
         n = model.n
         x, T = ca.SX.sym("x", 2 * n), ca.SX.sym("T")
         f = ca.vertcat(x[n:], model.forward_dynamics(x[:n], x[n:], ca.DM.zeros(n)))
@@ -88,7 +96,7 @@ class PassiveStepMap:
         foot = model.swing_foot(xT[:n])
         q_next, dq_next = model.transition(xT[:n], xT[n:])
         x_next = ca.vertcat(q_next, dq_next)
-        r = ca.vertcat(x_next - xs, foot[1])
+        r = ca.vertcat(x_next - xs, foot[1] - h_step)
         z = ca.vertcat(xs, Ts)
         self.residual = ca.Function("passive_residual", [z], [r, ca.jacobian(r, z)])
         # step map Jacobian with the event time eliminated
@@ -125,9 +133,10 @@ class PassiveStepMap:
             xn, foot = self._scan(x, dt)
             foot = np.array(foot).ravel()
             t += dt
-            if y_prev is not None and y_prev > 0 >= foot[1] and foot[0] > min_ahead:
-                return t - dt * foot[1] / (foot[1] - y_prev)
-            y_prev, x = foot[1], np.array(xn).ravel()
+            y = foot[1] - self.step_height
+            if y_prev is not None and y_prev > 0 >= y and foot[0] > min_ahead:
+                return t - dt * y / (y - y_prev)
+            y_prev, x = y, np.array(xn).ravel()
             if not np.all(np.isfinite(x)):
                 break
         raise SolverError(f"no heel strike within {T_max:g} s from this state (the walker "
@@ -140,7 +149,7 @@ class PassiveStepMap:
         T = self.first_heel_strike_time(x0, T_max)
         for _ in range(30):                     # Newton on T: one integration a step
             xT = np.array(self.flow(x0, T)).ravel()
-            y = float(np.array(self.model.swing_foot(xT[:n])).ravel()[1])
+            y = float(np.array(self.model.swing_foot(xT[:n])).ravel()[1]) - self.step_height
             if abs(y) < 1e-14:
                 break
             vy = float(np.array(self.model.swing_foot_velocity(xT[:n], xT[n:])).ravel()[1])
@@ -202,4 +211,5 @@ class PassiveStepMap:
         L = float(foot.ravel()[0])
         return LimitCycle(fixed_point=x_star, step_period=T, multipliers=mult,
                           residual=res_norm, step_length=L, speed=L / T,
-                          newton_iterations=it, slope=self.model.slope)
+                          newton_iterations=it, slope=self.model.slope,
+                          step_height=self.step_height)

@@ -19,7 +19,8 @@ def cmd_limit_cycle(args: argparse.Namespace) -> int:
     prob = load_passive_problem(resolve(args.file, "problems"), args.set)
     out = io.check_output_location(args.out)
     progress = Progress(args.quiet)
-    progress(f"{prob.name}: the passive limit cycle on a slope of {prob.slope:g} rad")
+    progress(f"{prob.name}: the passive limit cycle on a slope of {prob.slope:g} rad"
+             + (f", down stairs of {-prob.step_height:g} m" if prob.step_height else ""))
     with io.result_folder(out) as tmp:
         s = run_limit_cycle(prob, tmp)
     progress.done()

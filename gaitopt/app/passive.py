@@ -18,8 +18,9 @@ from gaitopt.model.chain import ChainModel, ChainSpec, load_chain
 
 @dataclass(frozen=True)
 class PassiveProblem:
-    """A passive-walking problem: the robot, the slope, a guess of the post-impact state
-    and step time of the cycle sought (the top level of the results) and of others."""
+    """A passive-walking problem: the robot, the slope and stairs (``step_height`` < 0:
+    down), a guess of the post-impact state and step time of the cycle sought (the top
+    level of the results) and of others."""
 
     name: str
     robot: ChainSpec
@@ -30,6 +31,7 @@ class PassiveProblem:
     others: tuple[tuple[str, tuple[float, ...], float], ...]
     source: str
     foot_mass_limit: tuple[float, ...] = ()
+    step_height: float = 0.0
 
 
 def load_passive_problem(path, overrides=()) -> PassiveProblem:
@@ -45,8 +47,9 @@ def load_passive_problem(path, overrides=()) -> PassiveProblem:
         if not robot_file.is_file():
             raise SpecError(f"no such model file {robot_file}", key="robot.file")
         robot = load_chain(robot_file)
-        slope = top.sub("terrain", ("slope", "step_height")).number(
-            "slope", 0.0, minimum=-0.5, maximum=0.5)
+        terrain = top.sub("terrain", ("slope", "step_height"))
+        slope = terrain.number("slope", 0.0, minimum=-0.5, maximum=0.5)
+        step_height = terrain.number("step_height", 0.0, minimum=-0.5, maximum=0.0)
         ps = top.sub("passive", ("guess", "period", "time_unit", "other", "foot_mass_limit"))
         n = 2 * robot.n
         guess = ps.vector("guess", n)
@@ -57,6 +60,7 @@ def load_passive_problem(path, overrides=()) -> PassiveProblem:
             others.append((t.string("name", f"cycle{i + 2}"), t.vector("guess", n),
                            t.number("period", required=True, positive=True)))
         return PassiveProblem(name=p.string("name", path.stem), robot=robot, slope=slope,
+                              step_height=step_height,
                               guess=guess, period=period,
                               time_unit=ps.string("time_unit", "s"), others=tuple(others),
                               source=str(path),
@@ -106,12 +110,13 @@ def _cycle(prob: PassiveProblem, guess, period) -> tuple[LimitCycle, dict]:
     with foot masses β1, β2 (well conditioned) extrapolated linearly to β → 0 (Richardson:
     the error is O(β²))."""
     if not prob.foot_mass_limit:
-        P = PassiveStepMap(ChainModel(prob.robot, prob.slope))
+        P = PassiveStepMap(ChainModel(prob.robot, prob.slope), step_height=prob.step_height)
         return P.limit_cycle(np.array(guess), period), {}
     from dataclasses import replace
     cycles = []
     for beta in prob.foot_mass_limit:
-        P = PassiveStepMap(ChainModel(replace(prob.robot, foot_mass=beta), prob.slope))
+        P = PassiveStepMap(ChainModel(replace(prob.robot, foot_mass=beta), prob.slope),
+                           step_height=prob.step_height)
         cycles.append(P.limit_cycle(np.array(guess), period))
         guess, period = cycles[-1].fixed_point, cycles[-1].step_period
     (b1, b2), (c1, c2) = prob.foot_mass_limit, cycles
@@ -124,7 +129,7 @@ def _cycle(prob: PassiveProblem, guess, period) -> tuple[LimitCycle, dict]:
                     residual=max(c1.residual, c2.residual),
                     step_length=ex(c1.step_length, c2.step_length),
                     speed=ex(c1.speed, c2.speed), newton_iterations=c1.newton_iterations
-                    + c2.newton_iterations, slope=prob.slope)
+                    + c2.newton_iterations, slope=prob.slope, step_height=prob.step_height)
     return lc, {"foot_mass_limit": {"method": "Richardson extrapolation to foot mass 0 from "
                                               "two cycles", "foot_masses": list(prob.foot_mass_limit),
                                     "cycles": [c1.as_dict(), c2.as_dict()]}}
@@ -132,7 +137,7 @@ def _cycle(prob: PassiveProblem, guess, period) -> tuple[LimitCycle, dict]:
 
 def run_limit_cycle(prob: PassiveProblem, out: Path) -> dict:
     model = ChainModel(prob.robot, prob.slope)
-    P = PassiveStepMap(model)
+    P = PassiveStepMap(model, step_height=prob.step_height)
     lc, extra = _cycle(prob, prob.guess, prob.period)
     # |P(x*) - x*| by the event-located step (for an extrapolated limit: of each cycle)
     if extra:
@@ -151,7 +156,8 @@ def run_limit_cycle(prob: PassiveProblem, out: Path) -> dict:
             others.append({"name": name, "status": "not found", "reason": str(exc)})
     t, th, dth = _trajectory(P, lc)
     io.write_npz(out / "cycle.npz", t=t, theta=th, dtheta=dth)
-    title = f"{prob.name}: T = {lc.step_period:.5f} {prob.time_unit}, slope {prob.slope:g} rad"
+    title = (f"{prob.name}: T = {lc.step_period:.5f} {prob.time_unit}, slope {prob.slope:g} rad"
+             + (f", stairs {prob.step_height:+g} m" if prob.step_height else ""))
     io.save_figure(_phase_figure(t, th, dth, f"Limit cycle, {title}"), out / "phase.png")
     io.save_figure(_stick_figure(model, th, f"One step, {title}"), out / "stick.png")
     io.save_figure(plots.multipliers_figure(lc.multipliers, f"Floquet multipliers, {prob.name}"),

@@ -15,9 +15,10 @@ GARCIA_1998 = {"theta": 0.20031090049, "theta_rate": -0.19983247291}
 
 def passive_stage(ctx: ReproduceContext) -> None:
     rep = ctx.report
-    rep.heading("Passive walking: the compass gait and the simplest walker")
+    rep.heading("Passive walking: the compass gait (on a slope and down stairs) and the "
+                "simplest walker")
     rows, result = [], {}
-    for name in ("compass-gait", "simplest-walker"):
+    for name in ("compass-gait", "compass-gait-stairs", "simplest-walker"):
         prob = load_passive_problem(ctx.problems / f"{name}.toml")
         folder = ctx.out / "passive" / name
         folder.mkdir(parents=True)
@@ -29,7 +30,9 @@ def passive_stage(ctx: ReproduceContext) -> None:
         result[name] = {k: s[k] for k in ("fixed_point", "step_period", "step_length",
                                           "spectral_radius", "stable", "multipliers")}
         mult = ", ".join(f"{complex(*m):.4f}".strip("()") for m in s["multipliers"][:3])
-        rows.append([name, f"{s['slope']:.4f}", f"{s['step_period']:.6f} {s['time_unit']}",
+        rows.append([name, f"{s['slope']:.4f}" + (f", stairs {s['step_height']:+.4f} m"
+                                                   if s.get("step_height") else ""),
+                     f"{s['step_period']:.6f} {s['time_unit']}",
                      f"{s['step_length']:.5f}", mult, f"{s['spectral_radius']:.4f}",
                      "yes" if s["stable"] else "no"])
         for o in s["other_cycles"]:
