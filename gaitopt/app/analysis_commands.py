@@ -1,5 +1,6 @@
 """Commands of the analyses that ask many questions of a walker: ``gaitopt robustness``
-(Monte Carlo studies) and ``gaitopt limit-cycle`` (passive walking).  Thin wiring over
+(Monte Carlo studies), ``gaitopt limit-cycle`` (passive walking) and ``gaitopt chain-gait``
+(the gait NLP of any chain biped).  Thin wiring over
 :mod:`gaitopt.app.robustness` and :mod:`gaitopt.app.passive`, like
 :mod:`gaitopt.app.commands`."""
 from __future__ import annotations
@@ -36,6 +37,20 @@ def cmd_limit_cycle(args: argparse.Namespace) -> int:
                   f"{o['spectral_radius']:.4g}")
         else:
             print(f"  other cycle {o['name']}: {o['status']}")
+    return 0
+
+
+def cmd_chain_gait(args: argparse.Namespace) -> int:
+    from gaitopt.app.chain_gait import load_chain_gait_problem, run_chain_gait
+    prob = load_chain_gait_problem(resolve(args.file, "problems"), args.set)
+    out = io.check_output_location(args.out)
+    progress = Progress(args.quiet)
+    with io.result_folder(out) as tmp:
+        s = run_chain_gait(prob, tmp, progress)
+    progress.done()
+    print(f"{prob.name}: step period {s['step_period']:.4f} s, step length "
+          f"{s['step_length']:.4f} m, effort {s['objective']:.4g} N² m s, peak torques "
+          f"{np.round(s['peak_torque'], 2).tolist()} N m; results in {out}/")
     return 0
 
 

@@ -50,6 +50,10 @@ def _gait_commands(sub) -> None:
                        "(kind = \"passive\" problems) and its Floquet multipliers")
     _problem_args(p)
     p.set_defaults(func=ac.cmd_limit_cycle)
+    p = sub.add_parser("chain-gait", help="the periodic gait NLP of any planar chain biped "
+                       "from a model file (kind = \"chain_gait\" problems)")
+    _problem_args(p)
+    p.set_defaults(func=ac.cmd_chain_gait)
     p = sub.add_parser("model", help="print a summary of the biped model")
     p.add_argument("--params", default="thesis",
                    help="thesis | thesis-table-literal | rabbit | rabbit-wgk2003 | a model "

@@ -164,6 +164,8 @@ class ChainModel:
     ``swing_foot_velocity(theta, dtheta) -> v``, ``hip(theta) -> p``,
     ``joint_points(theta) -> P`` (2 x joints: stance foot ... swing foot),
     ``impact(theta, dtheta_minus) -> (dtheta_plus, impulse, old_stance_foot_v)``,
+    ``impact_kkt(theta, dtheta_minus) -> (K, rhs)``: the impact as K (θ̇⁺, base rate, F) =
+    rhs (eq. 2.46, for optimisation),
     ``relabel(theta, dtheta) -> (theta, dtheta)``, ``transition(theta, dtheta_minus) ->
     (theta_plus, dtheta_plus)``, ``angular_momentum(theta, dtheta, point) -> L``.
     """
@@ -233,7 +235,7 @@ class ChainModel:
         rhs = ca.vertcat(ca.mtimes(Da, ca.vertcat(dth, 0, 0)), ca.SX.zeros(2))
         # the KKT system is solved numerically (LU with partial pivoting, differentiable):
         # a symbolic solve loses digits when parts are nearly massless (the simplest walker)
-        kkt_f = ca.Function("chain_impact_kkt", [th, dth], [kkt, rhs])
+        kkt_f = self.impact_kkt = ca.Function("chain_impact_kkt", [th, dth], [kkt, rhs])
         thm, dthm = ca.MX.sym("theta", n), ca.MX.sym("dtheta", n)
         K_m, r_m = kkt_f(thm, dthm)
         sol = ca.solve(K_m, r_m, "lapacklu")

@@ -1,0 +1,116 @@
+"""``gaitopt chain-gait``: the periodic gait NLP of any planar chain biped from a problem
+file of kind ``chain_gait`` (a model file in ``problems/robots/``, the terrain and the NLP's
+targets); thin wiring over :mod:`gaitopt.nlp.chain_gait`."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+
+from gaitopt.app import io
+from gaitopt.app.passive import _stick_figure
+from gaitopt.core.errors import SpecError
+from gaitopt.core.tables import Table, apply_overrides, read_toml
+from gaitopt.model.chain import ChainModel, ChainSpec, load_chain
+from gaitopt.nlp.chain_gait import ChainGait, ChainGaitSpec, solve_chain_gait
+
+matplotlib.use("Agg")
+
+
+@dataclass(frozen=True)
+class ChainGaitProblem:
+    """A chain-gait problem: the robot, the slope, the NLP, and the slopes solved first
+    (each from the last: continuation) before the problem's own."""
+
+    name: str
+    robot: ChainSpec
+    slope: float
+    nlp: ChainGaitSpec
+    continuation: tuple[float, ...]
+    source: str
+
+
+def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
+    path = Path(path)
+    data = apply_overrides(read_toml(path, "problem file"), overrides, str(path))
+    try:
+        top = Table(data, "", ("problem", "robot", "terrain", "nlp"))
+        p = top.sub("problem", ("name", "kind", "description"))
+        if p.string("kind", required=True) != "chain_gait":
+            raise SpecError("gaitopt chain-gait needs kind = \"chain_gait\"", key="problem.kind")
+        robot_file = path.parent / top.sub("robot", ("file",)).string("file", required=True)
+        if not robot_file.is_file():
+            raise SpecError(f"no such model file {robot_file}", key="robot.file")
+        robot = load_chain(robot_file)
+        t = top.sub("terrain", ("slope", "step_height"))
+        n = top.sub("nlp", ("intervals", "step_length", "speed", "period_min", "period_max",
+                            "clearance", "ground", "actuated", "torque_max", "continuation"))
+        if n.has("step_length") == n.has("speed"):
+            raise SpecError("give exactly one of step_length [m] and speed [m/s]",
+                            key="nlp.step_length")
+        actuated = tuple(n.data.get("actuated", ()))
+        if actuated and (len(actuated) != robot.n
+                         or not all(isinstance(a, bool) for a in actuated)):
+            raise SpecError(f"expected {robot.n} true/false values (the ankle, then the "
+                            f"{robot.n - 1} joints between consecutive links)",
+                            key="nlp.actuated")
+        spec = ChainGaitSpec(
+            intervals=n.integer("intervals", 30, minimum=4, large_above=400),
+            step_length=n.number("step_length", None, positive=True) if n.has("step_length")
+            else None,
+            speed=n.number("speed", None, positive=True) if n.has("speed") else None,
+            period_min=n.number("period_min", 0.3, positive=True),
+            period_max=n.number("period_max", 1.5, positive=True),
+            clearance=n.number("clearance", 0.02, minimum=0.0),
+            ground=bool(n.data.get("ground", True)), actuated=actuated,
+            torque_max=n.number("torque_max", 200.0, positive=True),
+            step_height=t.number("step_height", 0.0, minimum=-0.3, maximum=0.3))
+        if not spec.period_max > spec.period_min:
+            raise SpecError("must be > period_min", key="nlp.period_max")
+        cont = tuple(float(v) for v in n.data.get("continuation", ()))
+        return ChainGaitProblem(name=p.string("name", path.stem), robot=robot,
+                                slope=t.number("slope", 0.0, minimum=-0.3, maximum=0.3),
+                                nlp=spec, continuation=cont, source=str(path))
+    except SpecError as exc:
+        raise exc.with_source(str(path)) if exc.source is None else exc from None
+
+
+def run_chain_gait(prob: ChainGaitProblem, out: Path, progress=None) -> dict:
+    """Solve (after the continuation slopes), write gait.npz, summary.json and figures."""
+    guess: ChainGait | None = None
+    for slope in prob.continuation + (prob.slope,):
+        if progress:
+            progress(f"{prob.name}: slope {slope:g} rad")
+        gait = solve_chain_gait(ChainModel(prob.robot, slope), prob.nlp, guess=guess)
+        guess = gait
+    model = ChainModel(prob.robot, prob.slope)
+    io.write_npz(out / "gait.npz", t=gait.t, theta=gait.theta, dtheta=gait.dtheta,
+                 ddtheta=gait.ddtheta, u=gait.u)
+    summary = {"status": "solved", "ipopt_status": gait.status, "step_period": gait.T,
+               "step_length": gait.step_length, "speed": gait.step_length / gait.T,
+               "objective": gait.objective, "peak_torque": np.abs(gait.u).max(axis=0).tolist(),
+               "slope": prob.slope, "step_height": prob.nlp.step_height,
+               "intervals": prob.nlp.intervals, "continuation": list(prob.continuation),
+               "impulse": gait.impulse.tolist(), "robot": prob.robot.as_dict(),
+               "problem": {"name": prob.name, "source": prob.source}}
+    io.write_json(out / "summary.json", summary)
+    title = f"{prob.name}: T = {gait.T:.4f} s, slope {prob.slope:g} rad"
+    io.save_figure(_stick_figure(model, gait.theta, f"One step, {title}"), out / "stick.png")
+    io.save_figure(_torque_figure(gait, title), out / "torques.png")
+    return summary
+
+
+def _torque_figure(gait: ChainGait, title: str):
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for j in range(gait.u.shape[1]):
+        ax.plot(gait.t, gait.u[:, j], label="ankle" if j == 0 else f"joint {j}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("torque [N m]")
+    ax.set_title(f"Joint torques, {title}", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
