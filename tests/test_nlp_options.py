@@ -6,6 +6,7 @@ import pytest
 
 from gaitopt.app.spec import parse_problem
 from gaitopt.nlp.solve import solve_problem
+from test_verifier import _broken
 
 MU, MARGIN, CLEAR, SPEED = 0.18, 0.2, 0.03, 0.45      # a cone tight enough to bind on both sides
 
@@ -79,16 +80,6 @@ def test_the_impact_impulse_is_inside_its_cone(solved):
     assert abs(F[0]) == pytest.approx(MU * (1 - MARGIN) * F[1], rel=1e-6)      # it binds
 
 
-def _with(nlp, w, **changes):
-    """w with some of the layout's blocks replaced (functions of the unpacked values)."""
-    v = {k: (np.array(x, float).copy() if not np.isscalar(x) else x)
-         for k, x in nlp.layout.unpack(w).items()}
-    for k, f in changes.items():
-        v[k] = f(v[k])
-    return nlp.layout.pack(v["T"], v["q"], v["dq"], v["ddq"], v["tau"], v["impact_velocity"],
-                           v["impulse"], None, v.get("params"))
-
-
 @pytest.mark.parametrize("side", [1.0, -1.0])
 def test_each_side_of_the_impulse_cone_is_a_constraint(solved, side):
     """An impulse 20 % outside the cone on either side violates impact_friction; 50 %
@@ -98,15 +89,15 @@ def test_each_side_of_the_impulse_cone_is_a_constraint(solved, side):
 
     def impulse(k):
         return lambda F: np.r_[side * k * mu * F[1], F[1]]
-    assert nlp.violations(_with(nlp, res.w, impulse=impulse(1.2)))["impact_friction"] > 1e-3
-    assert nlp.violations(_with(nlp, res.w, impulse=impulse(0.5)))["impact_friction"] == 0.0
+    assert nlp.violations(_broken(nlp, res.w, impulse=impulse(1.2)))["impact_friction"] > 1e-3
+    assert nlp.violations(_broken(nlp, res.w, impulse=impulse(0.5)))["impact_friction"] == 0.0
 
 
 def test_a_rising_swing_foot_at_heel_strike_is_rejected(model, solved):
     """The last point's rates reversed: the swing foot (by the Jacobian of the joint
     positions, not the NLP's swing-foot velocity) rises, and the guard group objects."""
     nlp, res = solved
-    w = _with(nlp, res.w, dq=lambda a: np.vstack([a[:-1], -a[-1:]]))
+    w = _broken(nlp, res.w, dq=lambda a: np.vstack([a[:-1], -a[-1:]]))
     dq_last = -np.asarray(res.gait.dq[-1])
     import casadi as ca
     qs = ca.SX.sym("q", 5)

@@ -10,10 +10,10 @@ import matplotlib
 import numpy as np
 
 from gaitopt.app import io
-from gaitopt.app.passive import _stick_figure
+from gaitopt.app.passive import _stick_figure, robot_problem
 from gaitopt.core.errors import SpecError
-from gaitopt.core.tables import Table, apply_overrides, read_toml
-from gaitopt.model.chain import ChainModel, ChainSpec, load_chain
+from gaitopt.core.tables import apply_overrides, read_toml
+from gaitopt.model.chain import ChainModel, ChainSpec
 from gaitopt.nlp.chain_gait import ChainGait, ChainGaitSpec, solve_chain_gait
 
 matplotlib.use("Agg")
@@ -36,14 +36,7 @@ def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
     path = Path(path)
     data = apply_overrides(read_toml(path, "problem file"), overrides, str(path))
     try:
-        top = Table(data, "", ("problem", "robot", "terrain", "nlp"))
-        p = top.sub("problem", ("name", "kind", "description"))
-        if p.string("kind", required=True) != "chain_gait":
-            raise SpecError("gaitopt chain-gait needs kind = \"chain_gait\"", key="problem.kind")
-        robot_file = path.parent / top.sub("robot", ("file",)).string("file", required=True)
-        if not robot_file.is_file():
-            raise SpecError(f"no such model file {robot_file}", key="robot.file")
-        robot = load_chain(robot_file)
+        top, p, robot = robot_problem(path, data, "chain_gait", "chain-gait", "nlp")
         t = top.sub("terrain", ("slope", "step_height"))
         n = top.sub("nlp", ("intervals", "step_length", "speed", "period_min", "period_max",
                             "clearance", "ground", "actuated", "torque_max", "continuation"))

@@ -34,19 +34,25 @@ class PassiveProblem:
     step_height: float = 0.0
 
 
+def robot_problem(path: Path, data, kind: str, command: str, section: str
+                  ) -> tuple[Table, Table, ChainSpec]:
+    """The tables of a problem file on a robot model file (kinds ``passive``,
+    ``chain_gait``): the top level, ``[problem]`` (of the right kind) and the robot."""
+    top = Table(data, "", ("problem", "robot", "terrain", section))
+    p = top.sub("problem", ("name", "kind", "description"))
+    if p.string("kind", required=True) != kind:
+        raise SpecError(f"gaitopt {command} needs kind = \"{kind}\"", key="problem.kind")
+    robot_file = path.parent / top.sub("robot", ("file",)).string("file", required=True)
+    if not robot_file.is_file():
+        raise SpecError(f"no such model file {robot_file}", key="robot.file")
+    return top, p, load_chain(robot_file)
+
+
 def load_passive_problem(path, overrides=()) -> PassiveProblem:
     path = Path(path)
     data = apply_overrides(read_toml(path, "problem file"), overrides, str(path))
     try:
-        top = Table(data, "", ("problem", "robot", "terrain", "passive"))
-        p = top.sub("problem", ("name", "kind", "description"))
-        if p.string("kind", required=True) != "passive":
-            raise SpecError("gaitopt limit-cycle needs kind = \"passive\"", key="problem.kind")
-        r = top.sub("robot", ("file",))
-        robot_file = path.parent / r.string("file", required=True)
-        if not robot_file.is_file():
-            raise SpecError(f"no such model file {robot_file}", key="robot.file")
-        robot = load_chain(robot_file)
+        top, p, robot = robot_problem(path, data, "passive", "limit-cycle", "passive")
         terrain = top.sub("terrain", ("slope", "step_height"))
         slope = terrain.number("slope", 0.0, minimum=-0.5, maximum=0.5)
         step_height = terrain.number("step_height", 0.0, minimum=-0.5, maximum=0.0)
