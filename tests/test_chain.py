@@ -94,6 +94,10 @@ def test_model_files_are_validated():
     spec = parse_chain({"robot": {"name": "cg", "hip_mass": 10.0,
                                   "leg": [{"m": 5.0, "l": 1.0, "c": 0.5}]}}, "cg.toml")
     assert spec.total_mass == 20.0 and spec.leg_length == 1.0
+    with pytest.raises(SpecError) as err:
+        parse_chain({"robot": {"actuated": [True], "leg": [{"m": 5.0, "l": 1.0, "c": 0.5}]}},
+                    "cg.toml")
+    assert err.value.key == "robot.actuated" and "2 true/false" in str(err.value)
 
 
 def test_simplest_walker_reproduces_garcia_1998(tmp_path):

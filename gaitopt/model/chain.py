@@ -21,7 +21,7 @@ The five-link thesis chain gives the same absolute-angle matrices as ``BipedMode
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -55,6 +55,8 @@ class ChainSpec:
         hip_mass, foot_mass: point masses at the hip and at each foot [kg].
         g: gravity [m/s²].
         source: the model file it came from.
+        actuated: which joints have a motor, the stance ankle first, then each joint
+            between consecutive links (empty: every joint but the ankle).
     """
 
     name: str
@@ -64,6 +66,7 @@ class ChainSpec:
     foot_mass: float = 0.0
     g: float = 9.81
     source: str = ""
+    actuated: tuple[bool, ...] = ()
 
     @property
     def links(self) -> tuple[Link, ...]:
@@ -109,7 +112,7 @@ def parse_chain(data: Mapping[str, Any], source: str = "<robot>") -> ChainSpec:
         if not top.has("robot"):
             raise SpecError("missing; a model file needs a [robot] table", key="robot")
         r = top.sub("robot", ("name", "description", "g", "leg", "torso", "hip_mass",
-                              "foot_mass", "reference"))
+                              "foot_mass", "reference", "actuated"))
         legs = r.data.get("leg")
         if not isinstance(legs, list) or not 1 <= len(legs) <= 4:
             raise SpecError("expected 1 to 4 [[robot.leg]] tables (links from the foot to "
@@ -122,6 +125,14 @@ def parse_chain(data: Mapping[str, Any], source: str = "<robot>") -> ChainSpec:
                          hip_mass=r.number("hip_mass", 0.0, minimum=0.0),
                          foot_mass=r.number("foot_mass", 0.0, minimum=0.0),
                          g=r.number("g", 9.81, positive=True), source=source)
+        act = r.data.get("actuated", [])
+        if act and (not isinstance(act, list) or len(act) != spec.n
+                    or not all(isinstance(a, bool) for a in act)):
+            raise SpecError(f"expected {spec.n} true/false values: the stance ankle, then "
+                            f"the {spec.n - 1} joints between consecutive links (stance leg "
+                            "from the foot, [torso,] swing leg from the hip)",
+                            key="robot.actuated")
+        spec = replace(spec, actuated=tuple(act))
         if spec.total_mass <= 0:
             raise SpecError("the robot has no mass", key="robot.leg")
         return spec

@@ -41,7 +41,8 @@ class ChainGaitSpec:
         speed: average speed, step length / T [m/s] (or None).
         period_min, period_max: bounds on T [s].
         clearance: the swing foot's height at mid-step, at least [m].
-        actuated: per joint (ankle, then between consecutive links), whether it has a motor.
+        actuated: per joint (ankle, then between consecutive links), whether it has a motor
+            (empty: the model file's ``actuated``, else every joint but the ankle).
         torque_max: |u| bound [N m].
         step_height: heel strike at this height (stairs; 0: the ground) [m].
         ground: keep the swing foot above the ground between the ends (False: the compass
@@ -112,7 +113,7 @@ def solve_chain_gait(model: ChainModel, spec: ChainGaitSpec,
     straight-legged scissor swing.  Raises SolverError with Ipopt's status on failure."""
     n, N = model.n, spec.intervals
     M = N + 1
-    actuated = spec.actuated or (False,) + (True,) * (n - 1)
+    actuated = spec.actuated or model.spec.actuated or (False,) + (True,) * (n - 1)
     if len(actuated) != n:
         raise ValueError(f"actuated needs {n} entries (ankle, then {n - 1} joints)")
     _, B = joint_map(model)
