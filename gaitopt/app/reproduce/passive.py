@@ -60,6 +60,7 @@ def passive_stage(ctx: ReproduceContext) -> None:
                  "(the limit β → 0 by extrapolation from β = 1e-6, 2e-6).")
     rep.figure("passive/compass-gait/phase.png", "The compass gait's limit cycle")
     rep.figure("passive/simplest-walker/stick.png", "One step of the simplest walker")
+    _chain_gaits(ctx)
     _slopes(ctx)
 
 
@@ -106,3 +107,56 @@ def _slopes(ctx: ReproduceContext) -> None:
              f"walked {ctx.steps} steps by computed torque (λ = {ctc.lam:g}):")
     rep.table(["slope [rad]", "NLP", "period [s]", "cost of transport",
                "height change per step [m]", "steps walked", "tracking error [rad]"], rows)
+
+
+def _chain_gaits(ctx: ReproduceContext) -> None:
+    """Powered gaits of other robots (gaitopt chain-gait), the compass gait's NLP against its
+    passive cycle, and computed-torque walking of a fully actuated kneed walker."""
+    from dataclasses import replace
+    from gaitopt.analysis.passive import PassiveStepMap
+    from gaitopt.app.chain_gait import load_chain_gait_problem, run_chain_gait
+    from gaitopt.control.chain_loop import ChainCTCLoop
+    from gaitopt.model.chain import ChainModel, load_chain
+    from gaitopt.nlp.chain_gait import ChainGaitSpec, solve_chain_gait
+    rep, rows, result = ctx.report, [], {}
+    for name in ("compass-gait-powered", "kneed-walker-slope"):
+        prob = load_chain_gait_problem(ctx.problems / f"{name}.toml")
+        folder = ctx.out / "chain" / name
+        folder.mkdir(parents=True)
+        s = run_chain_gait(prob, folder)
+        result[name] = {k: s[k] for k in ("step_period", "step_length", "objective",
+                                          "peak_torque")}
+        rows.append([name, f"{prob.slope:g}", f"{s['step_period']:.4f}",
+                     f"{s['step_length']:.3f}", f"{s['objective']:.4g}",
+                     ", ".join(f"{u:.2f}" for u in s["peak_torque"])])
+    robots = ctx.problems / "robots"
+    cg = ChainModel(load_chain(robots / "compass-gait.toml"), 0.05235987755982989)
+    lc = PassiveStepMap(cg).limit_cycle(np.array([-0.27, -0.27, 1.09, -0.38]), 0.73)
+    g80 = solve_chain_gait(cg, ChainGaitSpec(intervals=80, step_length=lc.step_length,
+                                             ground=False, period_min=0.5, period_max=1.0))
+    kw_spec = load_chain(robots / "kneed-walker.toml")
+    kw = ChainModel(kw_spec, 0.0)
+    full = solve_chain_gait(kw, ChainGaitSpec(intervals=40, step_length=0.3,
+                                              actuated=(True,) * 4, period_max=1.5))
+    heavy = ChainModel(replace(kw_spec, hip_mass=1.2 * kw_spec.hip_mass), 0.0)
+    walks = {k: ChainCTCLoop(m, kw, full).walk(ctx.steps)
+             for k, m in (("exact", kw), ("hip +20 %", heavy))}
+    result["compass_nlp_vs_passive"] = {"nlp_step_period": g80.T, "passive_step_period":
+                                        lc.step_period, "nlp_peak_torque": float(
+                                            np.abs(g80.u).max())}
+    result["kneed_walker_ctc"] = {k: {"steps": w.steps, "fell": w.fell,
+                                      "mean_tracking_error": float(w.error.mean())}
+                                  for k, w in walks.items()}
+    ctx.summary["chain_gaits"] = result
+    rep.para("Powered gaits of robots from model files (`gaitopt chain-gait`: collocation "
+             "sized by the model, no ankle torque, the least ∫Σu² dt per metre):")
+    rep.table(["problem", "slope [rad]", "period [s]", "step [m]", "effort [N² m s]",
+               "peak torques [N m], ankle first"], rows)
+    rep.para(f"A check of the NLP by another method: the compass gait on 3° at its passive "
+             f"cycle's step length needs no torque, and the NLP (N = 80) finds the passive "
+             f"cycle: step time {g80.T:.5f} s against {lc.step_period:.5f} s by Newton on the "
+             f"step map, peak hip torque {np.abs(g80.u).max():.1e} N m (→ 0 as h²). "
+             f"Computed torque on a fully actuated kneed walker's gait walks "
+             + "; ".join(f"{k}: {w.steps} steps, mean error {w.error.mean():.4f} rad"
+                         + (" (fell)" if w.fell else "") for k, w in walks.items()) + ".")
+    rep.figure("chain/kneed-walker-slope/stick.png", "A kneed walker's step down 0.05 rad")
