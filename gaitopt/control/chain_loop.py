@@ -19,9 +19,21 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from gaitopt.model.chain import ChainModel
+from typing import Protocol
+
+from gaitopt.model.chain import ChainModel, joint_map
 from gaitopt.model.impact import impact_is_physical
-from gaitopt.nlp.chain_gait import ChainGait, joint_map
+
+
+class ChainReference(Protocol):
+    """What the loop needs of a reference (a :class:`gaitopt.nlp.chain_gait.ChainGait`)."""
+
+    T: float
+    t: np.ndarray
+    theta: np.ndarray
+    dtheta: np.ndarray
+    ddtheta: np.ndarray
+    step_length: float
 
 
 @dataclass(frozen=True)
@@ -50,7 +62,7 @@ class ChainCTCLoop:
     """Build once (the plant's integrator, the law), then :meth:`walk` from the gait's
     start."""
 
-    def __init__(self, true_model: ChainModel, estimated: ChainModel, gait: ChainGait,
+    def __init__(self, true_model: ChainModel, estimated: ChainModel, gait: ChainReference,
                  lam: float = 20.0, control_period: float = 0.002, step_height: float = 0.0,
                  actuated: tuple[bool, ...] | None = None):
         n = true_model.n

@@ -140,6 +140,18 @@ def parse_chain(data: Mapping[str, Any], source: str = "<robot>") -> ChainSpec:
         raise exc.with_source(source) from None
 
 
+def joint_map(model: ChainModel) -> tuple[ca.Function, np.ndarray]:
+    """The joints' relative angles φ(θ) (ankle: the stance link's absolute ccw angle; then
+    link k+1's minus link k's) and B = (∂φ/∂θ)ᵀ, which maps joint torques to generalised
+    forces on θ (constant: the angles are linear in θ)."""
+    n = model.n
+    th = ca.SX.sym("theta", n)
+    alpha = [model._omega_sign(i) * th[i] for i in range(n)]
+    phi = ca.vertcat(alpha[0], *[alpha[k + 1] - alpha[k] for k in range(n - 1)])
+    B = np.array(ca.DM(ca.jacobian(phi, th))).T
+    return ca.Function("chain_joint_angles", [th], [phi]), B
+
+
 def load_chain(path) -> ChainSpec:
     """Read and validate a model file (``problems/robots/NAME.toml``)."""
     return parse_chain(read_toml(path, "model file"), str(path))

@@ -28,7 +28,7 @@ import casadi as ca
 import numpy as np
 
 from gaitopt.core.errors import SolverError
-from gaitopt.model.chain import ChainModel
+from gaitopt.model.chain import ChainModel, joint_map
 
 
 @dataclass(frozen=True)
@@ -77,18 +77,6 @@ class ChainGait:
     success: bool
     objective: float
     step_length: float
-
-
-def joint_map(model: ChainModel) -> tuple[ca.Function, np.ndarray]:
-    """The joints' relative angles φ(θ) (ankle: the stance link's absolute ccw angle; then
-    link k+1's minus link k's) and B = (∂φ/∂θ)ᵀ, which maps joint torques to generalised
-    forces on θ (constant: the angles are linear in θ)."""
-    n = model.n
-    th = ca.SX.sym("theta", n)
-    alpha = [model._omega_sign(i) * th[i] for i in range(n)]
-    phi = ca.vertcat(alpha[0], *[alpha[k + 1] - alpha[k] for k in range(n - 1)])
-    B = np.array(ca.DM(ca.jacobian(phi, th))).T
-    return ca.Function("chain_joint_angles", [th], [phi]), B
 
 
 def knee_points(model: ChainModel) -> list[tuple[int, int, int]]:
