@@ -28,6 +28,13 @@ def test_shipped_problem_files_validate(path):
         with pytest.raises(SpecError, match="limit-cycle"):
             load_problem(path)
         return
+    if tomllib.loads(path.read_text())["problem"].get("kind") == "chain_gait":
+        from gaitopt.app.chain_gait import load_chain_gait_problem
+        prob = load_chain_gait_problem(path)
+        assert prob.name and prob.nlp.intervals >= 4
+        with pytest.raises(SpecError, match="chain-gait"):
+            load_problem(path)
+        return
     spec = load_problem(path)
     assert spec.name and spec.kind
 

@@ -94,6 +94,9 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
     """Validate a problem table (already parsed from TOML)."""
     try:
         p = data.get("problem")
+        if isinstance(p, Mapping) and p.get("kind") == "chain_gait":
+            raise SpecError("a gait of a chain biped from a model file: run it with "
+                            "`gaitopt chain-gait FILE --out DIR`", key="problem.kind")
         if isinstance(p, Mapping) and p.get("kind") == "passive":
             raise SpecError("a passive-walking problem: run it with `gaitopt limit-cycle "
                             "FILE --out DIR`", key="problem.kind")
