@@ -61,6 +61,7 @@ def test_reproduce_only_rejects_an_unknown_section_before_work(tmp_path, capsys)
     assert select_stages(["walk", "design"]) == ["design", "walk"]     # report order
 
 
+@pytest.mark.slow          # 9 s: four designs with each policy; CI runs the slow tests
 def test_reproduce_only_design_runs_that_section_alone(tmp_path):
     out = tmp_path / "r"
     assert main(["reproduce", "--only", "design", "--quick", "--quiet", "--out", str(out)]) == 0
