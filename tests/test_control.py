@@ -192,6 +192,10 @@ def test_zero_gain_controller_is_reported_as_a_fall(model, smooth_gait):
     sim = ClosedLoop(model, spec, smooth_gait, Uncertainty.case("200")).run(10)
     assert sim.fell and sim.fall_reason
     assert sim.steps_completed < 10
+    # not a loop that always falls: with its gains the same controller walks
+    good = ClosedLoop(model, load_controller("controllers/ctc.toml"), smooth_gait,
+                      Uncertainty.case("200")).run(10)
+    assert not good.fell and good.steps_completed == 10
 
 
 def test_estimated_model_is_the_scaled_model(model, smooth_gait):

@@ -172,6 +172,13 @@ def test_constant_energy_nlp_converges_with_exact_positive_energy(model):
     assert np.abs(theta3).max() < 1e-8 and np.abs(g.q[:, 1] - 0.1).max() < 1e-8
     xc3 = np.array(model.torso_com(g.q.T))[0]
     assert np.abs(2 * xc3 - g.foot[:, 0]).max() < 1e-8
+    # S2 from rest: the torso's speed (its COM's Jacobian times dq, not the NLP's row)
+    # is Vp (1 - e^{λt}) at every mesh point
+    import casadi as ca
+    qs = ca.SX.sym("q", 5)
+    J = ca.Function("J", [qs], [ca.jacobian(model.torso_com(qs)[0], qs)])
+    vc3 = np.array([float(J(q) @ dq) for q, dq in zip(g.q, g.dq)])
+    np.testing.assert_allclose(vc3, 1.4502 * (1 - np.exp(-5.99 * g.t)), atol=1e-6)
     terms = nlp.objective_terms(res.w)
     first = res.first_stage
     assert terms["positive_energy"] < nlp.objective_terms(first.w)["positive_energy"] - 1.0

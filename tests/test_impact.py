@@ -68,6 +68,9 @@ def test_kinetic_energy_never_increases(model, params, rng):
         va = np.r_[model.M @ dq_plus, v_base]
         K_plus = 0.5 * va @ Da @ va
         assert K_plus <= K_minus + 1e-12
+        # Carnot: a plastic impact loses exactly the energy of the velocity jump
+        jump = va - np.r_[model.M @ dq, 0.0, 0.0]
+        assert K_minus - K_plus == pytest.approx(0.5 * jump @ Da @ jump, rel=1e-9, abs=1e-12)
 
 
 def test_relabel_twice_is_identity(model, rng):
