@@ -10,6 +10,7 @@ checks as the step itself), and the branch that is kept *is* the step's trajecto
 
 The rules, at each impasse:
 
+1. **Shoot.** Every candidate below is a shot as described; nothing is estimated.
 2. **Finish.** Once the swing foot is ahead of the stance foot, shoot ``lookahead_count``
    energies geometrically spaced in [``lookahead_max_energy``/256,
    ``lookahead_max_energy``].  If some complete the step acceptably — a heel strike ahead
@@ -33,8 +34,8 @@ The rules, at each impasse:
    impasse — found by bisection over the impasses of the chain, and continue so.
 
 This is a greedy search with backtracking, not an exhaustive one: it can miss a schedule
-with fewer injections, and says so (``gaitopt.design.lookahead``'s count is an upper bound
-on the least number of mid-step injections).
+with fewer injections, so the number of injections it finds is an upper bound on the
+least number.
 """
 from __future__ import annotations
 
