@@ -12,7 +12,6 @@ import numpy as np
 from gaitopt.app import io
 from gaitopt.app.passive import _stick_figure, robot_problem
 from gaitopt.core.errors import SpecError
-from gaitopt.core.tables import apply_overrides, read_toml
 from gaitopt.model.chain import ChainModel, ChainSpec
 from gaitopt.nlp.chain_gait import ChainGait, ChainGaitSpec, solve_chain_gait
 
@@ -34,9 +33,8 @@ class ChainGaitProblem:
 
 def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
     path = Path(path)
-    data = apply_overrides(read_toml(path, "problem file"), overrides, str(path))
     try:
-        top, p, robot = robot_problem(path, data, "chain_gait", "chain-gait", "nlp")
+        top, p, robot = robot_problem(path, overrides, "chain_gait", "chain-gait", "nlp")
         t = top.sub("terrain", ("slope", "step_height"))
         n = top.sub("nlp", ("intervals", "step_length", "speed", "period_min", "period_max",
                             "clearance", "ground", "actuated", "torque_max", "continuation"))

@@ -34,10 +34,11 @@ class PassiveProblem:
     step_height: float = 0.0
 
 
-def robot_problem(path: Path, data, kind: str, command: str, section: str
+def robot_problem(path: Path, overrides, kind: str, command: str, section: str
                   ) -> tuple[Table, Table, ChainSpec]:
-    """The tables of a problem file on a robot model file (kinds ``passive``,
-    ``chain_gait``): the top level, ``[problem]`` (of the right kind) and the robot."""
+    """Read a problem file on a robot model file (kinds ``passive``, ``chain_gait``), with
+    its overrides: the top level, ``[problem]`` (of the right kind) and the robot."""
+    data = apply_overrides(read_toml(path, "problem file"), overrides, str(path))
     top = Table(data, "", ("problem", "robot", "terrain", section))
     p = top.sub("problem", ("name", "kind", "description"))
     if p.string("kind", required=True) != kind:
@@ -50,9 +51,8 @@ def robot_problem(path: Path, data, kind: str, command: str, section: str
 
 def load_passive_problem(path, overrides=()) -> PassiveProblem:
     path = Path(path)
-    data = apply_overrides(read_toml(path, "problem file"), overrides, str(path))
     try:
-        top, p, robot = robot_problem(path, data, "passive", "limit-cycle", "passive")
+        top, p, robot = robot_problem(path, overrides, "passive", "limit-cycle", "passive")
         terrain = top.sub("terrain", ("slope", "step_height"))
         slope = terrain.number("slope", 0.0, minimum=-0.5, maximum=0.5)
         step_height = terrain.number("step_height", 0.0, minimum=-0.5, maximum=0.0)
