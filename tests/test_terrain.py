@@ -115,3 +115,31 @@ def test_compass_gait_walks_down_stairs(tmp_path):
     mass = sum(link.m for link in spec.links) + spec.hip_mass + 2 * spec.foot_mass
     assert mass == pytest.approx(spec.total_mass)
     assert K_minus - K_plus == pytest.approx(mass * spec.g * 0.028, rel=1e-8)
+
+
+@pytest.mark.parametrize("height", [0.05, -0.05])
+def test_five_link_gait_up_and_down_stairs(model, height):
+    """[terrain] step_height for the NLP: the heel strike on the next stair (by the joint
+    positions), the body's COM a stair higher (lower) at the end than at the start (by the
+    COM Function: with q(0) = R q(T) that is the climb per step), the swing foot above the
+    stair under it between the mesh points (the verifier), and a clear refusal from the
+    closed loop, which does not walk stairs yet."""
+    import copy
+    from gaitopt.core.errors import SpecError
+    d = copy.deepcopy(SMOOTH)
+    d["terrain"] = {"step_height": height}
+    d["nlp"]["intervals"] = 30
+    spec = parse_problem(d, "stairs.toml")
+    assert spec.nlp.step_height == height
+    nlp, res = solve_problem(spec, model)
+    assert res.success, res.verification.failures
+    g = res.gait
+    foot = np.array(model.joint_positions(g.q[-1]))[:, -1]
+    assert foot[1] == pytest.approx(height, abs=1e-8) and foot[0] == pytest.approx(0.3)
+    start = np.array(model.joint_positions(g.q[0]))[:, -1]
+    assert start[1] == pytest.approx(-height, abs=1e-8)       # it left the stair behind
+    rise = float(np.array(model.com(g.q[-1])).ravel()[1] - np.array(model.com(g.q[0])).ravel()[1])
+    assert rise == pytest.approx(height, abs=1e-7)
+    assert res.verification.foot_height_min > 0
+    with pytest.raises(SpecError, match="stairs"):
+        ClosedLoop(model, ControllerSpec(name="c", kind="ctc", lam=20.0), g, Uncertainty.case("none"))

@@ -139,16 +139,31 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
             nlp = _with_guess_problem(parse_nlp_section(data.get("nlp", {}), kind), source)
         if top.has("sweep"):
             sweep = parse_sweep_section(data["sweep"])
-        terrain = top.sub("terrain", ("slope",))
-        slope = terrain.number("slope", 0.0, minimum=-0.3, maximum=0.3)
-        if slope and kind == "design":
-            raise SpecError("the constraint-function design (ch. 3) is for level ground; "
-                            "a slope needs an NLP kind (dynamic, hzd)", key="terrain.slope")
+        slope, nlp = _parse_terrain(top, kind, nlp)
         return ProblemSpec(name=name, kind=kind, params=params, design=design, initial=initial,
                            injection=injection, start_search=search, integrator=integrator,
                            nlp=nlp, sweep=sweep, source=source, raw=dict(data), slope=slope)
     except SpecError as exc:
         raise exc.with_source(source) from None
+
+
+def _parse_terrain(top: Table, kind: str, nlp):
+    """``[terrain]``: the slope [rad] and the stairs' height [m] (NLP kinds; the height
+    goes into the NLP's spec)."""
+    terrain = top.sub("terrain", ("slope", "step_height"))
+    slope = terrain.number("slope", 0.0, minimum=-0.3, maximum=0.3)
+    height = terrain.number("step_height", 0.0, minimum=-0.2, maximum=0.2)
+    for key, value in (("slope", slope), ("step_height", height)):
+        if value and kind == "design":
+            raise SpecError("the constraint-function design (ch. 3) is for level ground; "
+                            "slopes and stairs need an NLP kind (dynamic, hzd)",
+                            key=f"terrain.{key}")
+    if height and nlp is not None:
+        if kind == "constraint_functions":
+            raise SpecError("the constraint-function NLP is for level ground",
+                            key="terrain.step_height")
+        nlp = replace(nlp, step_height=height)
+    return slope, nlp
 
 
 def _parse_injection(top: Table) -> tuple[InjectionPolicy, StartEnergySearch | None]:

@@ -157,6 +157,10 @@ class ClosedLoop:
     def __init__(self, true_model: BipedModel, spec: ControllerSpec, gait: Gait,
                  uncertainty: Uncertainty | None = None,
                  settings: SimulationSettings | None = None, study: bool = False):
+        if float(gait.info.get("step_height", 0.0)):
+            raise SpecError("the closed loop walks level ground and slopes, not stairs yet: "
+                            "this gait's heel strike is on a stair "
+                            f"({gait.info['step_height']:+g} m)", key="terrain.step_height")
         self.model, self.spec, self.gait = true_model, spec, gait
         self.uncertainty = uncertainty or spec.uncertainty
         self.settings = s = settings or SimulationSettings()

@@ -136,7 +136,8 @@ def periodicity(t: Transcription) -> list[Group]:
 def heel_strike(t: Transcription) -> list[Group]:
     """The swing foot on the ground at T, descending (the guard)."""
     q, dq = t.v["q"][:, -1], t.v["dq"][:, -1]
-    return [("heel_strike_height", t.rows["foot"][1, -1], 0, 0),
+    h = t.spec.step_height
+    return [("heel_strike_height", t.rows["foot"][1, -1], h, h),
             ("heel_strike_descending", t.model.swing_foot_velocity(q, dq)[1], -np.inf, 0)]
 
 
@@ -154,9 +155,37 @@ def clearance(t: Transcription) -> list[Group]:
     """Swing foot above 4 c s (1 - s) at the inner points (through the bounds, so one
     compiled NLP serves every profile)."""
     frac = t.layout.point_fractions()
-    profile = 4 * t.spec.clearance * frac * (1 - frac)
+    profile = 4 * t.spec.clearance * frac * (1 - frac) + stair_ground(frac, t.spec.step_height)
     inner = slice(1, t.layout.n_points - 1)
     return [("foot_clearance", t.rows["foot"][1, inner], profile[inner], np.inf)]
+
+
+def stair_ground(frac: np.ndarray, height: float) -> np.ndarray:
+    """The stair under the swing foot at step fractions ``frac``: the stance foot's stair is
+    0, the one it left -height, the one it lands on +height; the swing foot is over the
+    first until a quarter of the step, over the last from three quarters (see
+    :func:`stair_edges`)."""
+    frac = np.asarray(frac, float)
+    return height * (np.where(frac < 0.25, -1.0, 0.0) + np.where(frac >= 0.75, 1.0, 0.0))
+
+
+def stair_edges(t: Transcription) -> list[Group]:
+    """Stairs: the edges lie halfway between the feet, at ±x_T/2 (x_T the landing point);
+    the swing foot is behind the first edge until a quarter of the step, between the edges
+    until three quarters, beyond the second after, so that :func:`stair_ground` is the
+    stair under it."""
+    if not t.spec.step_height:
+        return []
+    frac = t.layout.point_fractions()
+    inner = np.arange(1, t.layout.n_points - 1)
+    x, x_T = t.rows["foot"][0, inner], t.rows["foot"][0, -1]
+    s = frac[inner]
+    first, second = x + 0.5 * x_T, x - 0.5 * x_T       # ahead of the first / second edge
+    inf = np.inf
+    return [("stair_first_edge", first, np.where(s < 0.25, -inf, 0.0),
+             np.where(s < 0.25, 0.0, inf)),
+            ("stair_second_edge", second, np.where(s >= 0.75, 0.0, -inf),
+             np.where(s >= 0.75, inf, 0.0))]
 
 
 def impact_admissible(t: Transcription) -> list[Group]:
@@ -267,7 +296,7 @@ def slacks(t: Transcription) -> list[Group]:
 CONSTRAINT_GROUPS: tuple[Callable[[Transcription], list[Group]], ...] = (
     dynamics, collocation, impact, periodicity, heel_strike, targets, clearance,
     impact_admissible, contact_forces, knees, torso, knee_bias, constraint_function_rows,
-    slacks, virtual_constraint_rows)
+    slacks, virtual_constraint_rows, stair_edges)
 
 
 # --------------------------------------------------------------- objective

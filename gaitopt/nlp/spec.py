@@ -76,6 +76,10 @@ class NLPSpec:
         normal_force_min: least stance-foot normal force at the mesh points, as a fraction of
             the body weight (a margin against lifting off between them).
         impulse_min: least normal impulse at heel strike [N s].
+        step_height: stairs (``[terrain] step_height``): the heel strike is this high [m]
+            (negative: down); the stairs' edges lie halfway between the feet, the swing foot
+            passes them at a quarter and three quarters of the step, and the clearance
+            profile sits on the stair under it (:func:`gaitopt.nlp.constraints.stair_ground`).
         clearance: swing-foot height at mid-step of the minimum clearance profile
             4 c s (1 - s), s = t / T [m].
         erect_torso: impose θ3 = 0 (S1) along the step.
@@ -116,6 +120,7 @@ class NLPSpec:
     normal_force_min: float = 0.0
     impulse_min: float = 1e-3
     clearance: float = 0.0
+    step_height: float = 0.0
     erect_torso: bool = False
     torso_tilt_max: float | None = None
     knee_bias: float | None = None

@@ -14,6 +14,7 @@ from gaitopt.core.gait import Gait, HeelStrike
 from gaitopt.model.biped import BipedModel
 from gaitopt.model.impact import impact_is_physical
 from gaitopt.nlp.collocation import CollocationLayout
+from gaitopt.nlp.constraints import stair_ground
 from gaitopt.nlp.spec import NLPSpec
 
 
@@ -89,7 +90,8 @@ def verify_solution(m: BipedModel, L: CollocationLayout, spec: NLPSpec,
     footf = np.array(m.swing_foot(qf))
     grff = np.array(m.stance_force(qf, dqf, ddqf))
     edge = max(2, footf.shape[1] // (10 * spec.intervals))
-    foot_min = float(footf[1, edge:-edge].min())
+    ground = stair_ground(np.asarray(fine["t"]) / vals["T"], spec.step_height)  # under the foot
+    foot_min = float((footf[1] - ground)[edge:-edge].min())
     fr_max = float(np.max(np.abs(grff[0]) / np.maximum(grff[1], 1e-9)))
     knee_min = float(min(qf[1].min(), qf[4].min()))
     dq_plus, F, v_old = (np.array(v).ravel() for v in m.impact_full(q[-1], dq[-1]))
@@ -137,6 +139,8 @@ def verify_solution(m: BipedModel, L: CollocationLayout, spec: NLPSpec,
             "V_fine": np.array(m.energy(qf, dqf)).ravel(), "grf_fine": grff.T}
     if hzd is not None:
         info["hzd"] = hzd
+    if spec.step_height:
+        info["step_height"] = spec.step_height
     return _as_gait(m, L, vals, hs, dyn_max, info), ver
 
 
