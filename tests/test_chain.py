@@ -100,6 +100,7 @@ def test_model_files_are_validated():
     assert err.value.key == "robot.actuated" and "2 true/false" in str(err.value)
 
 
+@pytest.mark.slow          # several seconds; CI runs the slow checks too
 def test_simplest_walker_reproduces_garcia_1998(tmp_path):
     """gaitopt limit-cycle problems/simplest-walker.toml: the stable long-period gait at
     γ = 0.009 as Garcia, Chatterjee, Ruina and Coleman (1998) print it, θ* = 0.20031090049,

@@ -87,6 +87,7 @@ def test_powered_gaits_on_flat_ground_and_a_slope(robot, length):
             assert np.all(feet[1:-1] >= 0.08 * s[1:-1] * (1 - s[1:-1]) - 1e-8)
 
 
+@pytest.mark.slow          # several seconds; CI runs the slow checks too
 def test_chain_gait_command_and_its_errors(tmp_path):
     """The problem files through the CLI (summary keys, a walking step), and bad input
     answered with exit 2, the file and the key."""
@@ -113,6 +114,7 @@ def test_chain_gait_command_and_its_errors(tmp_path):
     assert "Traceback" not in r.stderr and not (tmp_path / "b").exists()
 
 
+@pytest.mark.slow          # several seconds; CI runs the slow checks too
 def test_ctc_walks_a_fully_actuated_kneed_walker():
     """CTC on the chain model (any fully actuated robot): with the exact model five heel
     strikes, each physical and at the reference's step time to 1 %, the error (eq. 5.1)

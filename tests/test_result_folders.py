@@ -171,6 +171,7 @@ def test_require_complete_accepts_a_result_inside_a_complete_report(tmp_path):
         io.require_complete(tmp_path / "rep" / "walk", "gait.npz")
 
 
+@pytest.mark.slow          # several seconds; CI runs the slow checks too
 def test_a_compile_killed_midway_heals_on_the_next_run(tmp_path):
     """SIGKILL while the first compile of a closed loop runs (empty cache): the next run
     compiles again, works, and leaves no temporary library behind."""

@@ -260,6 +260,7 @@ def write_study(path, **extra):
     return path
 
 
+@pytest.mark.slow          # several seconds; CI runs the slow checks too
 def test_robustness_command_same_rows_with_one_and_two_dask_workers(tmp_path, gait_file,
                                                                      capsys):
     pytest.importorskip("distributed")
@@ -299,6 +300,7 @@ def test_robustness_command_same_rows_with_one_and_two_dask_workers(tmp_path, ga
         assert abs(r["mean_tracking_error"] - worst["error_mean"]) < 1e-12
 
 
+@pytest.mark.slow          # several seconds; CI runs the slow checks too
 def test_unreachable_scheduler_is_a_clear_error(tmp_path, gait_file, capsys):
     pytest.importorskip("distributed")
     study = write_study(tmp_path / "study.toml")
