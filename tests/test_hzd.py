@@ -157,6 +157,7 @@ def test_restricted_map_is_affine_with_the_gait_as_its_fixed_point(rabbit, hzd_g
     assert abs(r.step_period - hzd_gait.step_period) < 1e-3
 
 
+@pytest.mark.slow          # several seconds; CI runs the slow checks too
 def test_io_controller_walks_50_steps_and_decays_at_the_restricted_slope(rabbit, hzd_gait):
     r = restricted_map_of_gait(rabbit, hzd_gait)
     cl = ClosedLoop(rabbit, IO, hzd_gait, Uncertainty.case("none"),

@@ -81,6 +81,7 @@ def test_output_locations_are_checked_before_any_work(tmp_path, capsys, monkeypa
     assert why in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
+@pytest.mark.slow          # several seconds; CI runs the slow checks too
 def test_a_folder_holding_only_a_gait_is_not_a_result(tmp_path, capsys):
     out = tmp_path / "d"
     assert main(["design", CASE4, "--out", str(out), "-q"]) == 0
@@ -93,6 +94,7 @@ def test_a_folder_holding_only_a_gait_is_not_a_result(tmp_path, capsys):
                  "--out", str(tmp_path / "s"), "-q"]) == 0
 
 
+@pytest.mark.slow          # several seconds; CI runs the slow checks too
 def test_simulate_takes_the_true_robot_from_the_gait(tmp_path):
     out = tmp_path / "d"
     assert main(["design", CASE4, "--out", str(out), "-q", "--set",
@@ -116,6 +118,7 @@ def test_a_guess_made_with_other_parameters_is_refused(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow          # several seconds; CI runs the slow checks too
 def test_a_killed_run_leaves_no_result_and_its_leftovers_are_cleaned(tmp_path):
     out = tmp_path / "r"
     env = {**os.environ, "MPLBACKEND": "Agg"}

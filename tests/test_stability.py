@@ -87,6 +87,7 @@ def test_predicted_rate_matches_simulated_perturbed_starts(soft):
     assert len(walked) == 9 and walked[-1] < walked[0] * 1e-4       # it converges
 
 
+@pytest.mark.slow          # several seconds; CI runs the slow checks too
 def test_fixed_point_with_continuous_torque_is_near_the_reference_and_moves_with_T_f(model,
                                                                                       gait):
     """Exact model, λ = 80: applied continuously, the fixed point is the reference's start
