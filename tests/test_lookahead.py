@@ -118,9 +118,7 @@ def test_look_ahead_never_accepts_an_inadmissible_heel_strike(monkeypatch):
     assert gait.status == "injection_failed" and "look-ahead" in gait.reason
 
 
-def test_acceptable_rejects_each_failed_check(fast_case):
-    _, _, designer, gait = fast_case
-
+def test_acceptable_rejects_each_failed_check():
     class Branch:
         def __init__(self, status, physical):
             self.status = status

@@ -80,8 +80,7 @@ def test_impulse_friction_is_checked_apart_from_the_stance_force(model, solved):
     _, ver = verify_solution(model, nlp.layout, nlp.spec, res.w)
     F = np.asarray(res.gait.heel_strike.impulse)
     ratio = abs(F[0]) / F[1]
-    if not ratio < ver.friction_ratio_max:
-        pytest.skip("the impulse ratio is not below the stance-force ratio for this gait")
+    assert ratio < ver.friction_ratio_max     # the gait this test needs (not a skip)
     mid = replace(nlp.spec, friction=0.5 * (ratio + ver.friction_ratio_max))
     _, bad = verify_solution(model, nlp.layout, mid, res.w)
     assert any("stance-foot friction ratio" in f for f in bad.failures)

@@ -2,7 +2,7 @@
 
 Measured in one run on this machine: model build; one evaluation of D, h, G together
 (generated C vs the in-process CasADi VM); designed steps with both injection policies and
-a replayed schedule (IDAS, beside the implementation before 0.5); walk-0.4m build and
+a replayed schedule (IDAS, beside the implementation before the compiled DAE); walk-0.4m build and
 solve (compiled NLP vs in-process, and vs the same problem written plainly with
 casadi.Opti, as MX and expanded to SX); ten steps of sliding-mode walking (compiled closed loop
 vs a NumPy + scipy.integrate.solve_ivp loop); one controller evaluation in generated C;
@@ -150,7 +150,7 @@ def _bench_model(row: _Rows, model) -> None:
 
 def _bench_design(row: _Rows, model, P) -> None:
     """Designed steps of thesis case 4 (and the medium speed) with both policies, beside
-    the implementation before gaitopt 0.5 (in-process DAE, IDAS restarted at every 2 ms
+    the implementation before the compiled DAE (in-process DAE, IDAS restarted at every 2 ms
     output); a step's schedule replayed; the start-energy search with ``fewest``."""
     from dataclasses import replace
     from gaitopt.app.spec import load_problem
@@ -165,7 +165,7 @@ def _bench_design(row: _Rows, model, P) -> None:
     gait = fast.design(q0, None, old)
     row("one designed step, restore_monitor (IDAS, case 4, 40 injections)",
         _median_time(lambda: fast.design(q0, None, old), 5), "s",
-        _median_time(lambda: before.design(q0, None, old), 3), "before 0.5")
+        _median_time(lambda: before.design(q0, None, old), 3), "before the compiled DAE")
     row("one designed step, fewest look-ahead (case 4)",
         _median_time(lambda: fast.design(q0, None, spec4.injection), 3), "s")
     spec2 = load_problem(P / "thesis-case2.toml")
@@ -175,7 +175,7 @@ def _bench_design(row: _Rows, model, P) -> None:
         "s")
     row("a step with given injections (replay, case 4, 40 injections)",
         _median_time(lambda: fast.replay(q0, None, gait.injections), 5) * 1e3, "ms",
-        _median_time(lambda: before.replay(q0, None, gait.injections), 3) * 1e3, "before 0.5")
+        _median_time(lambda: before.replay(q0, None, gait.injections), 3) * 1e3, "before the compiled DAE")
     auto = replace(spec4, start_search=_start_search(spec4))
     row("start-energy search, fewest (case 4, 13-point scan + Brent)",
         _median_time(lambda: design_gait(auto, model), 1), "s")

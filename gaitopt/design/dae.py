@@ -24,8 +24,8 @@ Policies for injections (``InjectionPolicy.policy``): ``fewest`` (a look-ahead t
 shoots the rest of the step to choose each mid-step injection; see
 :mod:`gaitopt.design.lookahead`), ``restore_monitor`` (jump until |m| =
 ``monitor_target``: the least jump that buys a set distance from the singular set),
-``fixed_energy`` (each jump adds ``energy``
-J), ``none`` (stop at the first impasse and report it).  The start from rest always
+``fixed_energy`` (each jump adds ``energy`` J), ``none`` (stop at the first impasse and
+report it).  The start from rest always
 needs ``start_energy`` J: at dq = c·δ the monitor does not depend on c, so no
 singularity measure can choose the amount.
 """
@@ -167,9 +167,9 @@ class GaitDesigner:
 
     def __init__(self, model: BipedModel, design: GaitDesign,
                  settings: IntegratorSettings | None = None, *, fast: bool = True):
-        """``fast=False`` is the implementation before gaitopt 0.5 (the in-process DAE,
-        IDAS restarted at every output interval), kept for the benchmark and the tests
-        that show both give the same gait."""
+        """``fast=False`` is the implementation before the compiled DAE (the in-process
+        DAE, IDAS restarted at every output interval), kept for the benchmark and the
+        tests that show both give the same gait."""
         self.model = model
         self.max_run = 16 if fast else 1
         self.gait_design = design
@@ -182,7 +182,6 @@ class GaitDesigner:
         #     x(s) = x0 + s h f0 + y(s),   s in [0, 1],   f0 = (dq0, ddq0),
         # so y(0) = 0 and y'(0) = 0 are consistent by construction.
         self._dae, self._design_values = self._compiled_dae(model, design, fast)
-        self._step = self._integrator(1)
         self._grids: dict[int, ca.Function] = {}
         x = ca.SX.sym("x", 10)
         q, dq = x[:5], x[5:]
@@ -225,7 +224,7 @@ class GaitDesigner:
         """IDAS over s in [0, 1] with n equal output intervals (one call, no restarts)."""
         s = self.settings
         grid = 1.0 if n == 1 else [k / n for k in range(1, n + 1)]
-        return ca.integrator(f"gait_dae_step{'' if n == 1 else n}", "idas", self._dae, 0.0,
+        return ca.integrator(f"gait_dae_step{n}", "idas", self._dae, 0.0,
                              grid, {"abstol": s.abstol, "reltol": s.reltol,
                                     "calc_ic": False, "suppress_algebraic": True,
                                     "max_num_steps": 20000, "disable_internal_warnings": True,
@@ -248,16 +247,9 @@ class GaitDesigner:
         frac = np.arange(1, n + 1) / n
         return x[:, None] + n * h * f0[:, None] * frac[None, :] + np.array(out["xf"])
 
-    def _integrate(self, x: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-        z0 = np.array(self._ddq(x)).ravel()
-        if not np.all(np.isfinite(z0)):
-            raise StepFailed("singular algebraic system")
-        f0 = np.r_[x[5:], z0]
-        try:
-            out = self._step(x0=np.zeros(10), z0=z0, p=np.r_[h, x, f0, self._design_values])
-        except RuntimeError as exc:
-            raise StepFailed(str(exc).strip().splitlines()[-1]) from None
-        return x + h * f0 + np.array(out["xf"]).ravel(), np.array(out["zf"]).ravel()
+    def _integrate(self, x: np.ndarray, h: float) -> np.ndarray:
+        """The state after one interval of length h (a fresh IDAS run)."""
+        return self._integrate_outputs(x, h, 1)[:, 0]
 
     def _event_values(self, x: np.ndarray) -> np.ndarray:
         """x_e, y_e, q4, m, hip height (one state, or a row per column of states)."""
@@ -269,7 +261,7 @@ class GaitDesigner:
         failure counts as "past the event" (the solution ceases to exist beyond an impasse)."""
         def g_at(h: float) -> float | None:
             try:
-                return g(self._integrate(x, h)[0])
+                return g(self._integrate(x, h))
             except StepFailed:
                 return None
         return first_crossing(g_at, h_hi, g(x), self.settings.event_tol, g_tol)

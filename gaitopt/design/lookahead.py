@@ -26,8 +26,9 @@ The rules, at each impasse:
    foot).  A larger injection makes a longer arc but lifts the swing foot (the swing leg
    carries the energy the rising body needs, eq. 3.5 keeps the total constant), and a
    foot that is too high cannot come down again without more impasses; the line keeps
-   the foot on its way down.  The search starts at the previous impasse's ΔE, brackets
-   by factors of ``BRACKET_FACTOR`` and bisects ``BOUNDARY_ITERATIONS`` times.
+   the foot on its way down.  The search starts at the previous impasse's ΔE (at the
+   first, ``lookahead_max_energy``/16), brackets by factors of ``BRACKET_FACTOR`` and
+   bisects ``BOUNDARY_ITERATIONS`` times.
 4. **Hug.** When rule 3 is stuck (no ΔE leads on), go back to the latest impasse from
    which hugging the singular set reaches an acceptable heel strike — the least jump that
    restores |m| to ``monitor_target`` (the ``restore_monitor`` jump), with rule 2 at every

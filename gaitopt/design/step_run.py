@@ -74,6 +74,7 @@ class StepRun:
         look-ahead's shots); this run is not changed."""
         other = copy.copy(self)
         other.ts, other.xs, other.injections = list(self.ts), list(self.xs), list(self.injections)
+        other.schedule = list(self.schedule)
         other.policy, other.heel = policy, None
         other.status, other.reason = "max_time", f"no heel strike within {self.s.max_time} s"
         return other
@@ -162,7 +163,7 @@ class StepRun:
         s = self.s
         h = min(s.output_step if h is None else h, s.max_time - self.t)
         try:
-            x1 = self.d._integrate(self.x, h)[0]
+            x1 = self.d._integrate(self.x, h)
             e1, failed = self.d._event_values(x1), False
         except StepFailed:
             x1, e1, failed = None, None, True
@@ -205,7 +206,7 @@ class StepRun:
         h_ev, kind = sorted((d._locate(self.x, h, funcs[c], tols.get(c, 0.0)), c)
                             for c in candidates)[0]
         try:
-            x_ev = d._integrate(self.x, h_ev)[0]
+            x_ev = d._integrate(self.x, h_ev)
         except StepFailed as exc:
             return self.stop("integrator_failure", f"IDAS failed at t = {self.t:.6f} s: {exc}")
         e_ev = d._event_values(x_ev)
