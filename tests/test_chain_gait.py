@@ -135,3 +135,13 @@ def test_ctc_walks_a_fully_actuated_kneed_walker():
     assert not off.fell and off.error.mean() > 2 * exact.error.mean()
     with pytest.raises(ValueError, match="fully actuated"):
         ChainCTCLoop(model, model, gait, actuated=(False, True, True, True))
+
+
+def test_an_impossible_gait_reports_ipopt_and_the_violation():
+    """A 3 m step for a 1 m compass gait: SolverError naming Ipopt's status and how far
+    its last iterate is from feasible, not a gait."""
+    from gaitopt.core.errors import SolverError
+    model = _robot("compass-gait", 0.0)
+    with pytest.raises(SolverError, match=r"Ipopt: \w+.*largest constraint violation"):
+        solve_chain_gait(model, ChainGaitSpec(intervals=10, step_length=3.0, period_max=0.4,
+                                              ground=False))

@@ -153,13 +153,15 @@ def solve_chain_gait(model: ChainModel, spec: ChainGaitSpec,
                 {"print_level": 5 if verbose else 0, "sb": "yes", "max_iter": 3000,
                  "tol": 1e-9})
     try:
-        sol = opti.solve()
-        ok, val = True, sol.value
+        val = opti.solve().value
     except RuntimeError:
-        ok, val = False, opti.debug.value
-    status = opti.stats()["return_status"]
-    if not ok:
-        raise SolverError(f"Ipopt: {status} (the chain gait NLP of {model.spec.name})")
+        g = np.array(opti.debug.value(opti.g)).ravel()
+        lb, ub = (np.array(opti.debug.value(b)).ravel() for b in (opti.lbg, opti.ubg))
+        worst = float(np.max(np.maximum(lb - g, 0) + np.maximum(g - ub, 0), initial=0.0))
+        raise SolverError(f"Ipopt: {opti.stats()['return_status']} (the chain gait NLP of "
+                          f"{model.spec.name}; largest constraint violation {worst:.3g} at "
+                          "its last iterate)") from None
+    status, ok = opti.stats()["return_status"], True
     Tv = float(val(T))
     return ChainGait(T=Tv, t=np.linspace(0, Tv, M), theta=np.array(val(th)).T,
                      dtheta=np.array(val(dth)).T, ddtheta=np.array(val(ddth)).T,
