@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import thesis_forms as tf
+
 from gaitopt.analysis.passive import PassiveStepMap
 from gaitopt.model.biped import BipedModel
 from gaitopt.model.chain import ChainModel, ChainSpec, Link, parse_chain, thesis_chain
@@ -76,11 +78,7 @@ def test_compass_gait_limit_cycle_and_multipliers(compass):
     # the step descends the slope: heel strike on the slope, symmetric posture
     assert abs(lc.fixed_point[0] - lc.fixed_point[1]) < 1e-9 and lc.step_length > 0.3
     # multipliers by sensitivities against central differences of the step map
-    h, J = 1e-6, np.zeros((4, 4))
-    for i in range(4):
-        e = np.eye(4)[i] * h
-        J[:, i] = (P.step(lc.fixed_point + e)[0] - P.step(lc.fixed_point - e)[0]) / (2 * h)
-    fd = np.sort(np.abs(np.linalg.eigvals(J)))[::-1]
+    fd = tf.step_map_multipliers_by_differences(P.step, lc.fixed_point)
     assert np.allclose(np.sort(np.abs(lc.multipliers))[::-1], fd, atol=1e-5)
 
 

@@ -24,7 +24,8 @@ def test_shipped_problem_files_validate(path):
     if tomllib.loads(path.read_text())["problem"].get("kind") == "passive":
         from gaitopt.app.passive import load_passive_problem
         prob = load_passive_problem(path)
-        assert prob.name and len(prob.guess) == 2 * prob.robot.n
+        n = prob.robot.n - 2 if prob.robot.knee_lock else prob.robot.n   # knee locks: legs straight
+        assert prob.name and len(prob.guess) == 2 * n
         with pytest.raises(SpecError, match="limit-cycle"):
             load_problem(path)
         return

@@ -1,4 +1,5 @@
-"""The thesis's printed closed forms that are correct (test references, typed from ch. 2).
+"""The thesis's printed closed forms that are correct (test references, typed from ch. 2),
+and independent numerical checks the tests share.
 
 Used only by the tests: the library derives everything by AD instead.
 """
@@ -130,3 +131,14 @@ def angular_momentum_about(point, th, dth, base, dbase, p):
         r = c - np.asarray(point, float)
         L += m[i] * (r[0] * v[1] - r[1] * v[0]) + I[i] * omega[i]
     return L
+
+
+def step_map_multipliers_by_differences(step, x, h: float = 1e-6) -> np.ndarray:
+    """|eigenvalues| (descending) of the step map's Jacobian by central differences of
+    ``step(x) -> (x_next, ...)``: the independent check of multipliers by sensitivities."""
+    n = len(x)
+    J = np.zeros((n, n))
+    for i in range(n):
+        e = np.eye(n)[i] * h
+        J[:, i] = (step(x + e)[0] - step(x - e)[0]) / (2 * h)
+    return np.sort(np.abs(np.linalg.eigvals(J)))[::-1]

@@ -19,7 +19,7 @@ literature: a heel strike needs the swing foot ahead of the stance foot.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -43,6 +43,8 @@ class LimitCycle:
         newton_iterations: Newton steps taken.
         slope: γ [rad].
         step_height: height of each stair [m] (negative: down), 0 without stairs.
+        details: more numbers of the cycle, written with it (the knee strike of a
+            knee-locked walker).
     """
 
     fixed_point: np.ndarray
@@ -54,6 +56,7 @@ class LimitCycle:
     newton_iterations: int
     slope: float
     step_height: float = 0.0
+    details: dict = field(default_factory=dict)
 
     @property
     def spectral_radius(self) -> float:
@@ -70,7 +73,7 @@ class LimitCycle:
                 "step_period": self.step_period, "step_length": self.step_length,
                 "speed": self.speed, "slope": self.slope, "step_height": self.step_height,
                 "residual": self.residual,
-                "newton_iterations": self.newton_iterations}
+                "newton_iterations": self.newton_iterations, **self.details}
 
 
 class PassiveStepMap:
@@ -174,33 +177,8 @@ class PassiveStepMap:
         x0 = np.asarray(x0, float)
         if T0 is None:
             T0 = self.first_heel_strike_time(x0, 20.0)
-        z = np.r_[x0, T0]
-        res_norm = np.inf
-        for it in range(1, max_iter + 1):
-            r, J = (np.array(v) for v in self.residual(z))
-            r = r.ravel()
-            res_norm = float(np.linalg.norm(r))
-            if res_norm < tol:
-                break
-            dz = np.linalg.lstsq(J, -r, rcond=None)[0]
-            if np.linalg.norm(dz) < 1e-13 * (1 + np.linalg.norm(z)) and res_norm < 1e-9:
-                break                           # at the integrator's noise floor
-            step = 1.0
-            while step > 1e-4:                  # damped: never accept a worse residual
-                cand = z + step * dz
-                if cand[-1] > 0:
-                    rc = np.array(self.residual(cand)[0]).ravel()
-                    if np.all(np.isfinite(rc)) and np.linalg.norm(rc) < res_norm:
-                        break
-                step /= 2
-            z = cand
-        else:
-            r = np.array(self.residual(z)[0]).ravel()
-            res_norm = float(np.linalg.norm(r))
-            if res_norm > 1e-8:
-                raise SolverError(f"no limit cycle near the guess: Newton stalled at residual "
-                                  f"{res_norm:.3g} after {max_iter} steps")
-            it = max_iter
+        z, res_norm, it = newton_fixed_point(lambda v: self.residual(v), np.r_[x0, T0],
+                                             n_times=1, max_iter=max_iter, tol=tol)
         x_star, T = z[:-1], float(z[-1])
         Jm, foot, _ = (np.array(v) for v in self.jacobian(x_star, T))
         if float(foot.ravel()[0]) < 1e-3:
@@ -213,3 +191,42 @@ class PassiveStepMap:
                           residual=res_norm, step_length=L, speed=L / T,
                           newton_iterations=it, slope=self.model.slope,
                           step_height=self.step_height)
+
+    def trajectory(self, lc: LimitCycle, samples: int = 400):
+        """The cycle sampled: t, θ (samples+1, n), θ̇."""
+        n = self.model.n
+        t = np.linspace(0.0, lc.step_period, samples + 1)
+        X = np.array([np.array(self.flow(lc.fixed_point, max(ti, 1e-12))).ravel() for ti in t])
+        return t, X[:, :n], X[:, n:]
+
+
+def newton_fixed_point(residual, z0: np.ndarray, n_times: int, max_iter: int = 40,
+                       tol: float = 1e-12) -> tuple[np.ndarray, float, int]:
+    """Damped Newton (never accepting a worse residual) on ``residual(z) -> (r, ∂r/∂z)``
+    for z = (state, event times); the last ``n_times`` entries must stay positive.
+    Returns z, |r| and the iterations; raises SolverError when it stalls."""
+    z = np.asarray(z0, float).copy()
+    res_norm = np.inf
+    for it in range(1, max_iter + 1):
+        r, J = (np.array(v) for v in residual(z))
+        r = r.ravel()
+        res_norm = float(np.linalg.norm(r))
+        if res_norm < tol:
+            return z, res_norm, it
+        dz = np.linalg.lstsq(J, -r, rcond=None)[0]
+        if np.linalg.norm(dz) < 1e-13 * (1 + np.linalg.norm(z)) and res_norm < 1e-9:
+            return z, res_norm, it              # at the integrator's noise floor
+        step = 1.0
+        while step > 1e-4:                      # damped: never accept a worse residual
+            cand = z + step * dz
+            if np.all(cand[len(cand) - n_times:] > 0):
+                rc = np.array(residual(cand)[0]).ravel()
+                if np.all(np.isfinite(rc)) and np.linalg.norm(rc) < res_norm:
+                    break
+            step /= 2
+        z = cand
+    res_norm = float(np.linalg.norm(np.array(residual(z)[0]).ravel()))
+    if res_norm > 1e-8:
+        raise SolverError(f"no limit cycle near the guess: Newton stalled at residual "
+                          f"{res_norm:.3g} after {max_iter} steps")
+    return z, res_norm, max_iter

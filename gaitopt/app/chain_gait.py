@@ -35,6 +35,10 @@ def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
     path = Path(path)
     try:
         top, p, robot = robot_problem(path, overrides, "chain_gait", "chain-gait", "nlp")
+        if robot.knee_lock:
+            raise SpecError(f"{robot.source} has knee locks, which only passive walking "
+                            "(gaitopt limit-cycle) models; the gait NLP treats every joint as "
+                            "free: use a model file without knee_lock", key="robot.file")
         t = top.sub("terrain", ("slope", "step_height"))
         n = top.sub("nlp", ("intervals", "step_length", "speed", "period_min", "period_max",
                             "clearance", "ground", "actuated", "torque_max", "continuation"))

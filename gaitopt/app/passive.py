@@ -57,7 +57,7 @@ def load_passive_problem(path, overrides=()) -> PassiveProblem:
         slope = terrain.number("slope", 0.0, minimum=-0.5, maximum=0.5)
         step_height = terrain.number("step_height", 0.0, minimum=-0.5, maximum=0.0)
         ps = top.sub("passive", ("guess", "period", "time_unit", "other", "foot_mass_limit"))
-        n = 2 * robot.n
+        n = 2 * (robot.n - 2 if robot.knee_lock else robot.n)   # knee locks: both legs straight
         guess = ps.vector("guess", n)
         period = ps.number("period", required=True, positive=True)
         others = []
@@ -76,11 +76,13 @@ def load_passive_problem(path, overrides=()) -> PassiveProblem:
         raise exc.with_source(str(path)) if exc.source is None else exc from None
 
 
-def _trajectory(P: PassiveStepMap, lc: LimitCycle, samples: int = 400):
-    n = P.model.n
-    t = np.linspace(0.0, lc.step_period, samples + 1)
-    X = np.array([np.array(P.flow(lc.fixed_point, max(ti, 1e-12))).ravel() for ti in t])
-    return t, X[:, :n], X[:, n:]
+def step_map(robot: ChainSpec, slope: float, step_height: float):
+    """The passive step map of a robot: two phases with knee locks, one without."""
+    model = ChainModel(robot, slope)
+    if robot.knee_lock:
+        from gaitopt.analysis.kneed_passive import KneedStepMap
+        return KneedStepMap(model, step_height=step_height)
+    return PassiveStepMap(model, step_height=step_height)
 
 
 def _phase_figure(t, th, dth, title: str) -> Figure:
@@ -116,13 +118,12 @@ def _cycle(prob: PassiveProblem, guess, period) -> tuple[LimitCycle, dict]:
     with foot masses β1, β2 (well conditioned) extrapolated linearly to β → 0 (Richardson:
     the error is O(β²))."""
     if not prob.foot_mass_limit:
-        P = PassiveStepMap(ChainModel(prob.robot, prob.slope), step_height=prob.step_height)
+        P = step_map(prob.robot, prob.slope, prob.step_height)
         return P.limit_cycle(np.array(guess), period), {}
     from dataclasses import replace
     cycles = []
     for beta in prob.foot_mass_limit:
-        P = PassiveStepMap(ChainModel(replace(prob.robot, foot_mass=beta), prob.slope),
-                           step_height=prob.step_height)
+        P = step_map(replace(prob.robot, foot_mass=beta), prob.slope, prob.step_height)
         cycles.append(P.limit_cycle(np.array(guess), period))
         guess, period = cycles[-1].fixed_point, cycles[-1].step_period
     (b1, b2), (c1, c2) = prob.foot_mass_limit, cycles
@@ -142,8 +143,8 @@ def _cycle(prob: PassiveProblem, guess, period) -> tuple[LimitCycle, dict]:
 
 
 def run_limit_cycle(prob: PassiveProblem, out: Path) -> dict:
-    model = ChainModel(prob.robot, prob.slope)
-    P = PassiveStepMap(model, step_height=prob.step_height)
+    P = step_map(prob.robot, prob.slope, prob.step_height)
+    model = P.model
     lc, extra = _cycle(prob, prob.guess, prob.period)
     # |P(x*) - x*| by the event-located step (for an extrapolated limit: of each cycle)
     if extra:
@@ -160,8 +161,9 @@ def run_limit_cycle(prob: PassiveProblem, out: Path) -> dict:
                 others.append({"name": name, **o.as_dict()})
         except SolverError as exc:
             others.append({"name": name, "status": "not found", "reason": str(exc)})
-    t, th, dth = _trajectory(P, lc)
-    io.write_npz(out / "cycle.npz", t=t, theta=th, dtheta=dth)
+    t, th, dth, *phase = P.trajectory(lc)
+    io.write_npz(out / "cycle.npz", t=t, theta=th, dtheta=dth,
+                 **({"knee_locked": phase[0]} if phase else {}))
     title = (f"{prob.name}: T = {lc.step_period:.5f} {prob.time_unit}, slope {prob.slope:g} rad"
              + (f", stairs {prob.step_height:+g} m" if prob.step_height else ""))
     io.save_figure(_phase_figure(t, th, dth, f"Limit cycle, {title}"), out / "phase.png")
@@ -170,8 +172,14 @@ def run_limit_cycle(prob: PassiveProblem, out: Path) -> dict:
                    out / "multipliers.png")
     summary = {**lc.as_dict(), "fixed_point_check": check,
                "other_cycles": others, "time_unit": prob.time_unit,
-               "multipliers_method": "CVODES sensitivities through the step and the impact, "
-                                     "event time eliminated", "robot": prob.robot.as_dict(),
+               "multipliers_method": "CVODES sensitivities through the step and the impact"
+                                     + ("s (knee strike, heel strike), event times"
+                                        if prob.robot.knee_lock else ", event time")
+                                     + " eliminated",
+               "section": "after the heel strike and support exchange"
+                          + (", both legs straight: (stance leg, swing leg) angles and rates"
+                             if prob.robot.knee_lock else ": the chain's angles and rates"),
+               "robot": prob.robot.as_dict(),
                "problem": {"name": prob.name, "source": prob.source}, **extra}
     io.write_json(out / "summary.json", summary)
     return summary

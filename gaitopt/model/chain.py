@@ -57,6 +57,10 @@ class ChainSpec:
         source: the model file it came from.
         actuated: which joints have a motor, the stance ankle first, then each joint
             between consecutive links (empty: every joint but the ankle).
+        knee_lock: McGeer's knee locks (legs of two links): the stance knee is held
+            straight, the swing knee swings free until it straightens (the knee strike, a
+            plastic impact) and is then held until the heel strike
+            (:mod:`gaitopt.model.knee_lock`).
     """
 
     name: str
@@ -67,6 +71,7 @@ class ChainSpec:
     g: float = 9.81
     source: str = ""
     actuated: tuple[bool, ...] = ()
+    knee_lock: bool = False
 
     @property
     def links(self) -> tuple[Link, ...]:
@@ -92,6 +97,8 @@ class ChainSpec:
              "leg": [vars(k).copy() for k in self.leg]}
         if self.torso:
             d["torso"] = vars(self.torso).copy()
+        if self.knee_lock:
+            d["knee_lock"] = True
         return d
 
 
@@ -112,7 +119,7 @@ def parse_chain(data: Mapping[str, Any], source: str = "<robot>") -> ChainSpec:
         if not top.has("robot"):
             raise SpecError("missing; a model file needs a [robot] table", key="robot")
         r = top.sub("robot", ("name", "description", "g", "leg", "torso", "hip_mass",
-                              "foot_mass", "reference", "actuated"))
+                              "foot_mass", "reference", "actuated", "knee_lock"))
         legs = r.data.get("leg")
         if not isinstance(legs, list) or not 1 <= len(legs) <= 4:
             raise SpecError("expected 1 to 4 [[robot.leg]] tables (links from the foot to "
@@ -132,7 +139,10 @@ def parse_chain(data: Mapping[str, Any], source: str = "<robot>") -> ChainSpec:
                             f"the {spec.n - 1} joints between consecutive links (stance leg "
                             "from the foot, [torso,] swing leg from the hip)",
                             key="robot.actuated")
-        spec = replace(spec, actuated=tuple(act))
+        spec = replace(spec, actuated=tuple(act), knee_lock=r.boolean("knee_lock", False))
+        if spec.knee_lock and len(spec.leg) != 2:
+            raise SpecError(f"knee locks need legs of two links (shank, thigh); this leg has "
+                            f"{len(spec.leg)}", key="robot.knee_lock")
         if spec.total_mass <= 0:
             raise SpecError("the robot has no mass", key="robot.leg")
         return spec

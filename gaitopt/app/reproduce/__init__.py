@@ -42,7 +42,7 @@ STAGES: tuple[tuple[str, str, Callable[[ReproduceContext], None]], ...] = (
     ("robustness", "Monte Carlo robustness studies (fall rates, paired)", robustness_stage),
     ("hzd", "hybrid zero dynamics: RABBIT and the thesis robot without ankle torque",
      hzd_stage),
-    ("passive", "passive limit cycles: compass gait and simplest walker", passive_stage),
+    ("passive", "passive limit cycles: compass gait, simplest walker, kneed walker", passive_stage),
     ("walk", "animating the controlled walk", walk_stage),
 )
 SECTIONS = tuple(name for name, _, _ in STAGES)

@@ -15,10 +15,11 @@ GARCIA_1998 = {"theta": 0.20031090049, "theta_rate": -0.19983247291}
 
 def passive_stage(ctx: ReproduceContext) -> None:
     rep = ctx.report
-    rep.heading("Passive walking: the compass gait (on a slope and down stairs) and the "
-                "simplest walker")
+    rep.heading("Passive walking: the compass gait (on a slope and down stairs), the "
+                "simplest walker and a kneed walker with knee locks")
     rows, result = [], {}
-    for name in ("compass-gait", "compass-gait-stairs", "simplest-walker"):
+    for name in ("compass-gait", "compass-gait-stairs", "simplest-walker",
+                 "kneed-walker-passive"):
         prob = load_passive_problem(ctx.problems / f"{name}.toml")
         folder = ctx.out / "passive" / name
         folder.mkdir(parents=True)
@@ -28,7 +29,8 @@ def passive_stage(ctx: ReproduceContext) -> None:
             rows.append([name, "no cycle", str(exc)[:60], "", "", "", ""])
             continue
         result[name] = {k: s[k] for k in ("fixed_point", "step_period", "step_length",
-                                          "spectral_radius", "stable", "multipliers")}
+                                          "spectral_radius", "stable", "multipliers",
+                                          "knee_strike") if k in s}
         mult = ", ".join(f"{complex(*m):.4f}".strip("()") for m in s["multipliers"][:3])
         rows.append([name, f"{s['slope']:.4f}" + (f", stairs {s['step_height']:+.4f} m"
                                                    if s.get("step_height") else ""),
@@ -58,10 +60,55 @@ def passive_stage(ctx: ReproduceContext) -> None:
                  f"{GARCIA_1998['theta_rate']:.11f}: agreement to "
                  f"{max(abs(-th - GARCIA_1998['theta']), abs(-w - GARCIA_1998['theta_rate'])):.1e} "
                  "(the limit β → 0 by extrapolation from β = 1e-6, 2e-6).")
+    _kneed_paragraph(rep, result.get("kneed-walker-passive"),
+                     load_passive_problem(ctx.problems / "kneed-walker-passive.toml"))
     rep.figure("passive/compass-gait/phase.png", "The compass gait's limit cycle")
+    rep.figure("passive/kneed-walker-passive/stick.png",
+               "One step of the kneed walker: the knee bends, straightens and locks")
     rep.figure("passive/simplest-walker/stick.png", "One step of the simplest walker")
     _chain_gaits(ctx)
     _slopes(ctx)
+
+
+#: The start state listed with Hsu Chen's kneed walker in R. Tedrake's kneedCompassGait.m
+#: (angles from the vertical, counter-clockwise; stance, swing thigh, swing shank, rates).
+KNEED_LISTED = (0.187700106303669, -0.288437140111164, -0.288437140111164,
+                -1.101439041094875, -0.039885255927632, -0.039885255927632)
+
+
+def _kneed_paragraph(rep, k: dict | None, prob, steps: int = 30) -> None:
+    """The kneed walker's knee strike and locks, and the listed start state walked."""
+    if not k:
+        return
+    from gaitopt.app.passive import step_map
+    ks = k["knee_strike"]
+    gamma = prob.slope
+    q1, q2, _, w1, w2, _ = KNEED_LISTED
+    listed = np.array([-q1 - gamma, q2 + gamma, -w1, w2])     # this code's coordinates
+    x = np.array(k["fixed_point"])
+    d = np.abs(x - listed)
+    P, s = step_map(prob.robot, prob.slope, prob.step_height), listed
+    try:
+        for _ in range(steps):
+            s = P.step(s)[0]
+        walked = (f"walked {steps} steps from it, the walker comes within "
+                  f"{np.abs(s - x).max():.1e} of this cycle.")
+    except SolverError as exc:
+        walked = f"walked from it, the walker fails: {exc}."
+    rep.para(
+        "The kneed walker (McGeer's knee locks, Hsu Chen's 2007 parameters): the swing "
+        f"knee straightens and locks {ks['time']:.4f} s into the step (it closes at "
+        f"{-ks['closing_rate']:.2f} rad/s and the knee strike takes {ks['kinetic_energy_lost']:.4f} J), "
+        f"the heel strikes {ks['time_after_knee_strike']:.4f} s later. The bent knee "
+        f"clears the ground by {ks['swing_foot_min_height_mid_swing'] * 1000:.1f} mm in mid-swing. "
+        f"The swing knee presses on its stop while locked (least torque "
+        f"{ks['swing_knee_lock_torque_min']:.4f} N m), but the stance knee "
+        + ("needs a latch: its lock must pull with up to "
+           f"{-ks['stance_knee_lock_torque_min']:.4f} N m early in the step, which a stop "
+           "alone cannot. " if ks["stance_knee_needs_latch"] else "presses on its stop too. ")
+        + "The start state listed with the model in R. Tedrake's kneedCompassGait.m (found "
+        f"there by explicit Euler steps of 1 ms) differs from this cycle by {d[0]:.4f} rad "
+        f"in the angles and {d[2]:.3f}, {d[3]:.3f} rad/s in the rates; " + walked)
 
 
 SLOPES = (0.05, -0.05)
