@@ -29,18 +29,34 @@ def compass():
     return ChainModel(COMPASS, np.radians(3.0))
 
 
-def test_the_thesis_chain_is_the_five_link_model(rng):
-    c, b = ChainModel(thesis_chain()), BipedModel()
+@pytest.mark.parametrize("slope", [0.0, 0.05])
+def test_the_thesis_chain_is_the_five_link_model(rng, slope):
+    """Every Function the two share, from the general chain (absolute angles θ) and from
+    BipedModel (relative angles q = N θ, torques on q: generalised forces Nᵀ τ on θ), to
+    1e-12; both are built on the same geometry and energies, the chain's impact by its KKT
+    system, the five-link one by the thesis's flight model (eq. 2.46)."""
+    from gaitopt.model.kinematics import RELABEL
+    c, b = ChainModel(thesis_chain(), slope), BipedModel(slope=slope)
+    A = lambda v: np.array(v)
     for _ in range(3):
-        th, dth = rng.normal(size=5), rng.normal(size=5)
-        assert np.abs(np.array(c.mass_matrix(th)) - np.array(b.mass_matrix_theta(th))).max() < 1e-12
-        assert np.abs(np.array(c.bias(th, dth)) - np.array(b.bias_theta(th, dth))).max() < 1e-12
-        assert np.abs(np.array(c.gravity(th)) - np.array(b.gravity_theta(th))).max() < 1e-12
+        th, dth, tau = rng.normal(size=5), rng.normal(size=5), rng.normal(size=5)
         q, dq = b.N @ th, b.N @ dth
-        tp, dtp = (np.array(v).ravel() for v in c.transition(th, dth))
-        qp, dqp = (np.array(v).ravel() for v in b.transition(q, dq))
-        assert np.abs(b.N @ tp - qp).max() < 1e-12 and np.abs(b.N @ dtp - dqp).max() < 1e-9
+        pairs = [(c.mass_matrix(th), b.mass_matrix_theta(th)), (c.bias(th, dth), b.bias_theta(th, dth)),
+                 (c.gravity(th), b.gravity_theta(th)), (c.energy(th, dth), b.energy(q, dq)),
+                 (c.swing_foot(th), b.swing_foot(q)), (c.joint_points(th), b.joint_positions(q)),
+                 (c.swing_foot_velocity(th, dth), b.swing_foot_velocity(q, dq)),
+                 (b.N @ A(c.forward_dynamics(th, dth, b.N.T @ tau)), b.forward_dynamics(q, dq, tau)),
+                 (b.N @ A(c.impact(th, dth)[0]), b.impact(q, dq)),
+                 (c.impact(th, dth)[1], b.impact_impulse(q, dq)),
+                 (b.N @ A(c.transition(th, dth)[0]), b.transition(q, dq)[0]),
+                 (b.N @ A(c.transition(th, dth)[1]), b.transition(q, dq)[1])]
+        # (the impacts by two different solves: LAPACK's LU of the chain's KKT system, the
+        # five-link model's Schur complement on L diag Lᵀ; a symbolic solve of the KKT
+        # system, as before, differed by up to 4e-11)
+        for i, (x, y) in enumerate(pairs):
+            assert np.abs(A(x).ravel() - A(y).ravel()).max() < 1e-12, i
     assert np.allclose(c.relabel_matrix() @ c.relabel_matrix(), np.eye(5))
+    assert np.array_equal(b.R, RELABEL)      # the derived exchange is eq. 2.47 as printed
 
 
 def test_compass_gait_physics(compass, rng):

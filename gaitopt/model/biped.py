@@ -20,8 +20,9 @@ import numpy as np
 
 from gaitopt.core.linalg import ldl_solve
 from gaitopt.model.impact import build_impact_functions
-from gaitopt.model.kinematics import (M_REL, N_REL, POINT_NAMES, RELABEL, body_geometry, centre_of_mass,
-                         kinetic_energy, lagrangian_terms, potential_energy)
+from gaitopt.model.kinematics import (M_REL, N_REL, POINT_NAMES, body_geometry, centre_of_mass,
+                                      chain_relabel_matrix, kinetic_energy, lagrangian_terms,
+                                      potential_energy)
 from gaitopt.model.params import BipedParams
 
 #: Thesis initial posture of ch. 5 (rad), zero velocity.
@@ -103,7 +104,8 @@ class BipedModel:
         p = self.params
         self.M = M_REL.copy()       # theta = M q
         self.N = N_REL.copy()       # q = N theta
-        self.R = RELABEL.copy()
+        # the chain's support exchange (legs swapped, torso kept) in relative angles: eq. 2.47
+        self.R = N_REL @ chain_relabel_matrix(5, torso_index=2) @ M_REL
 
         # ---- absolute angles (eq. 2.15)
         th = ca.SX.sym("theta", 5)
@@ -170,7 +172,7 @@ class BipedModel:
                                         ["q", "dq", "ddq"], ["F"])
 
         # ---- impact and support exchange (eqs. 2.28-2.47)
-        for name, fn in build_impact_functions(p, self.M).items():
+        for name, fn in build_impact_functions(p, self.M, self.R).items():
             setattr(self, name, fn)
 
         self.point_names = POINT_NAMES

@@ -30,6 +30,8 @@ import numpy as np
 
 from gaitopt.core.errors import SpecError
 from gaitopt.core.tables import Table, read_toml
+from gaitopt.model.kinematics import (chain_geometry, chain_relabel_matrix, kinetic_energy,
+                                      lagrangian_terms, potential_energy)
 
 
 @dataclass(frozen=True)
@@ -176,6 +178,16 @@ def thesis_chain() -> ChainSpec:
     return ChainSpec("thesis", leg, Link("torso", p.m[2], p.I[2], p.l[2], p.d[2]), g=p.g)
 
 
+@dataclass(frozen=True)
+class _Masses:
+    """A chain's masses (one per COM: links, then the point masses), inertias (one per
+    link) and gravity, as the five-link energy functions take them."""
+
+    m: tuple
+    I: tuple
+    g: float
+
+
 def _scaled_solve(A, b, n_scaled: int | None = None):
     """A⁻¹ b with the first ``n_scaled`` rows and columns equilibrated by 1/√|A_ii|: a
     walker with nearly massless parts (the simplest walker's feet, β ≤ 1e-5) has entries
@@ -210,24 +222,17 @@ class ChainModel:
         th, dth = ca.SX.sym("theta", n), ca.SX.sym("dtheta", n)
         base, dbase = ca.SX.sym("base", 2), ca.SX.sym("dbase", 2)
         pts, coms, masses, inert = self._geometry(th, base)
-        grav = ca.DM([spec.g * math.sin(self.slope), -spec.g * math.cos(self.slope)])
+
+        mass = _Masses(tuple(masses), tuple(inert), spec.g)
 
         def energies(x, dx, dtheta):
-            K, P = 0, 0
-            for c, m in zip(coms, masses):
-                v = ca.jtimes(c, x, dx)
-                K += 0.5 * m * ca.dot(v, v)
-                P -= m * ca.dot(grav, c)
-            for i, I in enumerate(inert):
-                K += 0.5 * I * dtheta[i] ** 2
-            return K, P
-        # single support: stance foot pinned at the origin
+            """K and P of the five-link model's derivation (eqs. 2.7, 2.8), for this chain."""
+            return (kinetic_energy(coms, x, dx, dtheta, mass),
+                    potential_energy(coms, mass, self.slope))
+        # single support: stance foot pinned at the origin; D, h, G by AD (eqs. 2.14, 2.15)
         K, P = energies(th, dth, dth)
         K, P = (ca.substitute(e, base, ca.DM.zeros(2)) for e in (K, P))
-        D, _ = ca.hessian(K, dth)
-        D = 0.5 * (D + D.T)
-        h = ca.jtimes(ca.mtimes(D, dth), th, dth) - ca.gradient(K, th)
-        G = ca.gradient(P, th)
+        D, h, G = lagrangian_terms(K, P, th, dth)
         tau = ca.SX.sym("tau", n)
         self.mass_matrix = ca.Function("chain_mass_matrix", [th], [D], ["theta"], ["D"])
         self.bias = ca.Function("chain_bias", [th, dth], [h], ["theta", "dtheta"], ["h"])
@@ -296,46 +301,21 @@ class ChainModel:
 
     def _geometry(self, th, base):
         """Joint points (stance foot, ..., hip, [torso top], ..., swing foot), COM points
-        with their masses (links, then point masses), and the links' inertias."""
+        with their masses (links, then point masses), and the links' inertias: the links
+        placed by :func:`~gaitopt.model.kinematics.chain_geometry`, as the five-link
+        model's are."""
         s = self.spec
-        k = len(s.leg)
-        up = lambda a: ca.vertcat(ca.sin(a), ca.cos(a))
-        down = lambda a: ca.vertcat(ca.sin(a), -ca.cos(a))
-        pts, coms, masses, inert = [base], [], [], []
-        p = base
-        for i, lk in enumerate(s.leg):                       # stance leg, foot to hip
-            coms.append(p + lk.c * up(th[i]))
-            p = p + lk.l * up(th[i])
-            pts.append(p)
-        hip = p
-        j = k
-        if s.torso:
-            coms.append(hip + s.torso.c * up(th[j]))
-            pts.append(hip + s.torso.l * up(th[j]))
-            j += 1
-        p = hip
-        for i, lk in enumerate(reversed(s.leg)):             # swing leg, hip to foot
-            coms.append(p + (lk.l - lk.c) * down(th[j + i]))
-            p = p + lk.l * down(th[j + i])
-            pts.append(p)
-        for lk in s.links:
-            masses.append(lk.m)
-            inert.append(lk.I)
-        coms.append(hip)
-        masses.append(s.hip_mass)
-        coms.append(p)                                       # swing foot point mass
-        masses.append(s.foot_mass)
-        coms.append(base)                                    # stance foot point mass
-        masses.append(s.foot_mass)
+        pts, coms = chain_geometry(th, [(k.l, k.c) for k in s.leg],
+                                   (s.torso.l, s.torso.c) if s.torso else None,
+                                   [(k.l, k.c) for k in reversed(s.leg)], base)
+        masses = [lk.m for lk in s.links]
+        inert = [lk.I for lk in s.links]
+        # point masses: the hip, the swing foot, the stance foot
+        coms += [pts[len(s.leg)], pts[-1], base]
+        masses += [s.hip_mass, s.foot_mass, s.foot_mass]
         return pts, coms, masses, inert
 
     def relabel_matrix(self) -> np.ndarray:
         """θ_new = R θ: the legs swap (order reversed) with their angles negated (a link
         pointing down from the hip now points up from the foot); the torso keeps its."""
-        n, k = self.n, len(self.spec.leg)
-        R = np.zeros((n, n))
-        for i in range(n):
-            R[i, n - 1 - i] = -1.0
-        if self.spec.torso:
-            R[k, k] = 1.0
-        return R
+        return chain_relabel_matrix(self.n, len(self.spec.leg) if self.spec.torso else None)
