@@ -117,15 +117,8 @@ def test_compass_gait_walks_down_stairs(tmp_path):
     assert K_minus - K_plus == pytest.approx(mass * spec.g * 0.028, rel=1e-8)
 
 
-@pytest.mark.parametrize("height", [0.05, -0.05])
-def test_five_link_gait_up_and_down_stairs(model, height):
-    """[terrain] step_height for the NLP: the heel strike on the next stair (by the joint
-    positions), the body's COM a stair higher (lower) at the end than at the start (by the
-    COM Function: with q(0) = R q(T) that is the climb per step), the swing foot above the
-    stair under it between the mesh points (the verifier), and a clear refusal from the
-    closed loop, which does not walk stairs yet."""
+def stairs_gait(model, height: float):
     import copy
-    from gaitopt.core.errors import SpecError
     d = copy.deepcopy(SMOOTH)
     d["terrain"] = {"step_height": height}
     d["nlp"]["intervals"] = 30
@@ -133,13 +126,62 @@ def test_five_link_gait_up_and_down_stairs(model, height):
     assert spec.nlp.step_height == height
     nlp, res = solve_problem(spec, model)
     assert res.success, res.verification.failures
-    g = res.gait
+    return res.gait
+
+
+@pytest.fixture(scope="module", params=[0.05, -0.05], ids=["up", "down"])
+def on_stairs(request, model):
+    return request.param, stairs_gait(model, request.param)
+
+
+def test_five_link_gait_up_and_down_stairs(model, on_stairs):
+    """[terrain] step_height for the NLP: the heel strike on the next stair (by the joint
+    positions), the body's COM a stair higher (lower) at the end than at the start (by the
+    COM Function: with q(0) = R q(T) that is the climb per step), the swing foot above the
+    stair under it between the mesh points (the verifier)."""
+    height, g = on_stairs
     foot = np.array(model.joint_positions(g.q[-1]))[:, -1]
     assert foot[1] == pytest.approx(height, abs=1e-8) and foot[0] == pytest.approx(0.3)
     start = np.array(model.joint_positions(g.q[0]))[:, -1]
     assert start[1] == pytest.approx(-height, abs=1e-8)       # it left the stair behind
     rise = float(np.array(model.com(g.q[-1])).ravel()[1] - np.array(model.com(g.q[0])).ravel()[1])
     assert rise == pytest.approx(height, abs=1e-7)
-    assert res.verification.foot_height_min > 0
+    assert g.info["step_height"] == height
+
+
+def test_computed_torque_walks_up_and_down_stairs(model, on_stairs):
+    """The closed loop on stairs: every heel strike on the next tread (the stance foot's
+    stair by its position along the ground, which the loop carries), at that tread's height
+    relative to the stance foot (the pre-impact state's swing foot, by the model), ten
+    stairs in ten steps."""
+    from gaitopt.control.stairs import Stairs
+    height, g = on_stairs
+    cl = ClosedLoop(model, ControllerSpec(name="c", kind="ctc", lam=20.0), g, Uncertainty.case("none"))
+    r = cl.run(10)
+    assert r.steps_completed == 10 and not r.fell, r.fall_reason
+    stairs = Stairs.for_gait(g)
+    assert list(stairs.stair(r.stance_positions)) == list(range(11))
+    for x in r.heel_strike_states:
+        assert float(np.array(model.swing_foot(x[:5]))[1, 0]) == pytest.approx(height, abs=1e-7)
+    assert r.metrics["stairs_walked"] == 10
+    assert r.metrics["height_change"] == pytest.approx(10 * height)
+    assert r.metrics["mean_tracking_error"] < 0.01
+
+
+def test_a_level_gait_on_stairs_hits_the_first_riser(model):
+    """A level-ground gait (clearance 3 cm) walked up stairs of 5 cm: the swing foot meets
+    the front of the next stair below its tread, which is a fall, not a heel strike; the
+    step map refuses a stairs gait with a clear error."""
+    from gaitopt.analysis.step_map import StepMap
+    from gaitopt.control.stairs import Stairs
+    from gaitopt.core.errors import SpecError
+    problem = {**SMOOTH, "nlp": {**SMOOTH["nlp"], "intervals": 24}}
+    nlp, res = solve_problem(parse_problem(problem, "level.toml"), model)
+    assert res.success
+    stairs = Stairs(height=0.05, tread=0.3, first_edge=0.15)
+    ctc = ControllerSpec(name="c", kind="ctc", lam=20.0)
+    r = ClosedLoop(model, ctc, res.gait, Uncertainty.case("none"), stairs=stairs).run(3)
+    assert r.fell and r.steps_completed == 0 and "front of a stair" in r.fall_reason
+    assert r.contact is not None and r.contact.foot_x == pytest.approx(0.15, abs=1e-6)
     with pytest.raises(SpecError, match="stairs"):
-        ClosedLoop(model, ControllerSpec(name="c", kind="ctc", lam=20.0), g, Uncertainty.case("none"))
+        StepMap(ClosedLoop(model, ctc, res.gait, Uncertainty.case("none"), stairs=stairs))

@@ -33,7 +33,7 @@ from gaitopt.control.events import (classify_contact, fall_reason, first_stop,
                                     locate_touchdown)
 from gaitopt.control.period import EVENT_NAMES
 from gaitopt.core import codegen
-from gaitopt.core.errors import SolverError
+from gaitopt.core.errors import SolverError, SpecError
 
 _FOOT_Y = EVENT_NAMES.index("foot_y")
 
@@ -65,6 +65,11 @@ class StepMap:
     slower to evaluate)."""
 
     def __init__(self, closed_loop, chunk: int = 64, compile: bool = True):
+        if getattr(closed_loop, "stairs", None) is not None:
+            raise SpecError("the step map of a stairs gait needs the treads' position "
+                            "relative to the landing point as a state, which it does not "
+                            "have yet: analyse the gait on level ground or a slope",
+                            key="terrain.step_height")
         self.cl = cl = closed_loop
         period, touchdown = cl.symbolic["period"], cl.symbolic["touchdown"]
         Tf, model = cl.spec.control_period, cl.model

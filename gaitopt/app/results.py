@@ -216,9 +216,13 @@ def sim_summary(sim, spec, closed_loop) -> dict:
         "compiled": sim.compiled,
         "reference_period": closed_loop.gait.step_period,
         "thesis_mean_tracking_error": thesis,
-        "reference_ground_contact": reference_ground_contact(closed_loop.gait,
-                                                             closed_loop.model),
+        "reference_ground_contact": reference_ground_contact(
+            closed_loop.gait, closed_loop.model, stairs=closed_loop.stairs),
         "model_params": closed_loop.model.params.as_dict(),
         "sample": None if spec.sample is None else spec.sample.as_table(),
         "slope": closed_loop.model.slope,
+        "stairs": None if sim.stairs is None else {
+            **sim.stairs.as_dict(), "stairs_walked": m["stairs_walked"],
+            "height_change": m["height_change"],
+            "stance_positions": sim.stance_positions.tolist()},
     }

@@ -250,6 +250,7 @@ def run_compare(specs, gait: Gait, cases, out: Path, steps: int | None = None,
                 settings=None, progress=None) -> dict:
     from gaitopt.control import Uncertainty
     from gaitopt.control.closed_loop import ClosedLoop
+    from gaitopt.control.stairs import Stairs
     out = Path(out)
     model = gait_model(gait)
     rows, sims, labels = [], [], []
@@ -277,7 +278,8 @@ def run_compare(specs, gait: Gait, cases, out: Path, steps: int | None = None,
     header = list(rows[0].keys())
     io.write_csv(out / "compare.csv", header, [[r[h] for h in header] for r in rows])
     summary = {"rows": rows, "reference_period": gait.step_period,
-               "reference_ground_contact": reference_ground_contact(gait, model)}
+               "reference_ground_contact": reference_ground_contact(
+                   gait, model, stairs=Stairs.for_gait(gait))}
     io.write_json(out / "summary.json", summary)
     return summary
 

@@ -15,6 +15,7 @@ ones.  The pieces, each in its own module:
 """
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from dataclasses import dataclass, field, replace
@@ -22,7 +23,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from gaitopt.control.events import (Contact, classify_contact, fall_reason, first_stop,
-                                    locate_touchdown)
+                                    ground_gap, locate_touchdown)
 from gaitopt.control.laws import gain_vector, parametric_law, reference_function
 from gaitopt.control.metrics import metrics
 from gaitopt.control.period import (EVENT_NAMES, OUT_ROWS, build_chunk, build_period,
@@ -30,6 +31,7 @@ from gaitopt.control.period import (EVENT_NAMES, OUT_ROWS, build_chunk, build_pe
 from gaitopt.control.smc_design import (check_sampling, design_smc, sampling_margin,
                                         uncertainty_corners)
 from gaitopt.control.spec import ControllerSpec, Push, Sample, Uncertainty
+from gaitopt.control.stairs import Stairs
 from gaitopt.core import codegen
 from gaitopt.core.errors import SpecError
 from gaitopt.core.gait import Gait
@@ -100,6 +102,9 @@ class SimResult:
         controller, uncertainty: what was simulated.
         eta: the SMC switching gains used [N m] (None for CTC).
         wall_time_s: wall time of the loop itself [s].
+        stairs: the stairs walked (:class:`~gaitopt.control.stairs.Stairs`), or None;
+        stance_positions: the stance foot's x along the ground at the start of each step
+            and after the last heel strike [m].
     """
 
     t: np.ndarray
@@ -123,6 +128,8 @@ class SimResult:
     heel_strikes: tuple = ()
     contact: Contact | None = None
     metrics: dict = field(default_factory=dict)
+    stairs: Stairs | None = None
+    stance_positions: np.ndarray = field(default_factory=lambda: np.zeros(1))
 
 
 class _Trace:
@@ -156,11 +163,10 @@ class ClosedLoop:
 
     def __init__(self, true_model: BipedModel, spec: ControllerSpec, gait: Gait,
                  uncertainty: Uncertainty | None = None,
-                 settings: SimulationSettings | None = None, study: bool = False):
-        if float(gait.info.get("step_height", 0.0)):
-            raise SpecError("the closed loop walks level ground and slopes, not stairs yet: "
-                            "this gait's heel strike is on a stair "
-                            f"({gait.info['step_height']:+g} m)", key="terrain.step_height")
+                 settings: SimulationSettings | None = None, study: bool = False,
+                 stairs: Stairs | None = None):
+        # the stairs walked: given, or those the gait was designed for (its step_height)
+        self.stairs = stairs if stairs is not None else Stairs.for_gait(gait)
         self.model, self.spec, self.gait = true_model, spec, gait
         self.uncertainty = uncertainty or spec.uncertainty
         self.settings = s = settings or SimulationSettings()
@@ -226,24 +232,20 @@ class ClosedLoop:
         if not self.study and (estimate is not None or noise is not None or push is not None):
             raise ValueError("estimate, noise and push need a study loop (study=True)")
         if self.study:
-            est = self.estimate if estimate is None else np.asarray(estimate, float)
-            rows = self.max_periods(steps) + s.chunk
-            NOISE = np.zeros((rows, 10))
-            if noise is not None:
-                noise = np.asarray(noise, float)
-                NOISE[:min(rows, len(noise))] = noise[:rows]
-            self._extra = (est, NOISE)
+            self._set_study_inputs(steps, estimate, noise)
         j = 0                                            # control periods so far (noise row)
         q0, dq0, _ = self.gait.sample(0.0)
         x, z, t_ref, t = np.r_[q0, dq0], np.zeros(5), 0.0, 0.0
         trace, step_start, strikes, reason, contact = _Trace(), [0], [], "", None
         lifted, fy_min = False, np.inf
+        stance_x = [0.0]                                 # along the ground (stairs)
         wall0 = time.perf_counter()
         while len(strikes) < steps:
+            ground = self._ground(stance_x[-1])
             x, push, cut = self._pending_push(x, push, len(strikes) + 1, t_ref)
             X, Z, TR, OUT = self._advance(x, z, t_ref, gains, chunked, j)  # a row a period
             n, ev = len(TR), OUT[:, _EV]
-            k, starts, late, fall = first_stop(t_ref, X, TR, ev, T_ref, s)
+            k, starts, late, fall = first_stop(t_ref, X, TR, ev, T_ref, s, ground)
             quiet = k == n                              # nothing happened in this chunk
             if cut is not None and cut <= k:
                 k, quiet = cut, True
@@ -273,20 +275,37 @@ class ClosedLoop:
                 reason = fall_reason(X[k], ev[k], t, Tf, s)
                 break
             fy_min = min(fy_min, float(ev[k, _FY]))
-            contact = self._touchdown(trace, x, z, t, t_ref, o, gains, lifted, j)
+            contact = self._touchdown(trace, x, z, t, t_ref, o, gains, lifted, j, ground)
             j += 1
             if not contact.heel_strike:
                 reason = (f"scuff at t = {contact.t:.3f} s, x = {contact.foot_x:.3f} m: "
                           f"{contact.why}")
                 break
             strikes.append(contact)
+            stance_x.append(stance_x[-1] + contact.foot_x)
             x, z, t_ref, t = contact.x_plus, np.zeros(5), 0.0, contact.t
             lifted, contact = False, None
             step_start.append(trace.n)
         wall = time.perf_counter() - wall0
         if step_start[-1] == trace.n:
             step_start.pop()
-        return self._result(trace, step_start, strikes, reason, contact, fy_min, wall)
+        return self._result(trace, step_start, strikes, reason, contact, fy_min, wall,
+                            np.array(stance_x))
+
+    def _set_study_inputs(self, steps: int, estimate, noise) -> None:
+        """A study run's estimate and its noise rows (zero past the given ones)."""
+        est = self.estimate if estimate is None else np.asarray(estimate, float)
+        rows = self.max_periods(steps) + self.settings.chunk
+        NOISE = np.zeros((rows, 10))
+        if noise is not None:
+            noise = np.asarray(noise, float)
+            NOISE[:min(rows, len(noise))] = noise[:rows]
+        self._extra = (est, NOISE)
+
+    def _ground(self, stance_x: float):
+        """The tread's height under the swing foot as a function of its x (stairs), or
+        None on level ground and slopes."""
+        return None if self.stairs is None else functools.partial(self.stairs.ground, stance_x)
 
     def _pending_push(self, x, push: Push | None, step: int, t_ref: float):
         """Apply a push that is due now; else the periods until it (None if none is
@@ -329,23 +348,24 @@ class ClosedLoop:
                 np.r_[tau, e, qd, ev][None, :])
 
     def _touchdown(self, trace: _Trace, x, z, t, t_ref, out, gains, lifted: bool,
-                   j: int = 0) -> Contact:
+                   j: int = 0, ground=None) -> Contact:
         """Locate the touchdown inside the period, record the pre-impact sample, classify;
         ``contact.x_plus`` is the state after impact and relabelling (eqs. 2.46-2.47, the
-        true model)."""
+        true model).  ``ground``: the tread's height under the swing foot (stairs)."""
         extra = self._extras(j)
         period = (lambda *a: self._period(*a, *extra)) if extra else self._period
-        dt = locate_touchdown(period, x, z, t_ref, self.spec.control_period, gains)
-        x_hs = period(x, z, t_ref, dt, gains)[0]
+        dt = locate_touchdown(period, x, z, t_ref, self.spec.control_period, gains, ground)
+        x_hs, *_, ev = period(x, z, t_ref, dt, gains)
         foot_x, foot_vy, F, v_old, x_plus, q_d = self._touch(
             x_hs, min(t_ref + dt, self.gait.step_period))
         trace.add(t + dt, x_hs, out[_TAU], q_d, np.abs(x_hs[:5] - q_d).sum(), t_ref + dt)
         c = classify_contact(t + dt, x_hs, lifted, self.gait.step_length, self.settings,
-                             float(foot_x[0]), float(foot_vy[0]), F, float(v_old[0]))
+                             float(foot_x[0]), float(foot_vy[0]), F, float(v_old[0]),
+                             gap=ground_gap(ev, ground) if ground is not None else 0.0)
         return replace(c, x_plus=x_plus)
 
     def _result(self, trace: _Trace, step_start, strikes, reason: str, contact,
-                fy_min: float, wall: float) -> SimResult:
+                fy_min: float, wall: float, stance_x: np.ndarray) -> SimResult:
         s = self.settings
         t, X, tau, q_d, err, t_ref = trace.arrays()
         res = SimResult(
@@ -355,9 +375,13 @@ class ClosedLoop:
             steps_completed=len(strikes), fell=bool(reason), fall_reason=reason,
             controller=self.spec.name, uncertainty=self.uncertainty, eta=self.eta,
             wall_time_s=wall, compiled=self.compiled, heel_strikes=tuple(strikes),
-            contact=contact)
+            contact=contact, stairs=self.stairs, stance_positions=stance_x)
         met = metrics(res, self.spec.control_period, s.exclude_after_switch)
         met["stance_normal_force_min"] = float(fy_min)
         met["stance_foot"] = s.stance_foot
+        if self.stairs is not None:
+            k = int(self.stairs.stair(stance_x[-1]))
+            met["stairs_walked"] = k
+            met["height_change"] = k * self.stairs.height
         object.__setattr__(res, "metrics", met)
         return res

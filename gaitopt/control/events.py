@@ -104,44 +104,58 @@ def fall_reason(x_next: np.ndarray, events: np.ndarray, t: float, Tf: float,
 
 
 def first_stop(t_ref: float, X: np.ndarray, T_ref_after: np.ndarray, events: np.ndarray,
-               step_period: float, settings) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+               step_period: float, settings, ground=None
+               ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """Scan K periods (one row a period, states and reference clock *after* each): the
     index of the first that is late (starts more than twice the reference period into the
     step), falls or ends in a contact (K if none), with the reference clock at each
-    period's start and the late and fall masks."""
+    period's start and the late and fall masks.  ``ground``: the ground's height under
+    the swing foot as a function of its x (stairs; None: level)."""
     starts = np.empty(len(T_ref_after))
     starts[0], starts[1:] = t_ref, T_ref_after[:-1]
     late = starts > 2 * step_period
     fall = fall_masks(X, events, settings)
-    hit = np.flatnonzero(late | fall | contact_masks(events))
+    hit = np.flatnonzero(late | fall | contact_masks(events, ground))
     return (int(hit[0]) if len(hit) else len(starts)), starts, late, fall
 
 
-def contact_masks(events: np.ndarray) -> np.ndarray:
-    """Which of K periods (events (K, 6)) end with the swing foot at or below the ground."""
-    return events[:, _E["foot_y"]] <= 0
+def contact_masks(events: np.ndarray, ground=None) -> np.ndarray:
+    """Which of K periods (events (K, 6)) end with the swing foot at or below the ground
+    (``ground(foot_x)``: its height under the foot; None: level)."""
+    y = events[:, _E["foot_y"]]
+    return y <= (0.0 if ground is None else ground(events[:, _E["foot_x"]]))
 
 
-def locate_touchdown(call, x, z, t_ref: float, Tf: float, gains) -> float:
+def ground_gap(events, ground=None) -> float:
+    """The swing foot's height above the ground under it, for one period's events."""
+    y = float(events[_E["foot_y"]])
+    return y if ground is None else y - float(ground(events[_E["foot_x"]]))
+
+
+def locate_touchdown(call, x, z, t_ref: float, Tf: float, gains, ground=None) -> float:
     """Time inside the period where the swing foot reaches the ground, to 1e-9 s."""
-    y0 = call(x, z, t_ref, 0.0, gains)[5][_E["foot_y"]]
+    y0 = ground_gap(call(x, z, t_ref, 0.0, gains)[5], ground)
     if y0 <= 0:
         return 0.0
-    return first_crossing(lambda dt: -call(x, z, t_ref, dt, gains)[5][_E["foot_y"]], Tf,
-                          -y0, 1e-9)
+    return first_crossing(lambda dt: -ground_gap(call(x, z, t_ref, dt, gains)[5], ground),
+                          Tf, -y0, 1e-9)
 
 
 def classify_contact(t: float, x_minus: np.ndarray, lifted: bool, step_length: float,
                      settings, foot_x: float, foot_vy: float, impulse: np.ndarray,
-                     old_foot_vy: float) -> Contact:
+                     old_foot_vy: float, gap: float = 0.0) -> Contact:
     """Is this touchdown a heel strike?  ``foot_x``, ``foot_vy``, ``impulse`` and
     ``old_foot_vy`` are the touchdown's kinematics and its impact evaluated (not applied)
-    with the true model (:func:`gaitopt.control.period.build_touchdown`)."""
+    with the true model (:func:`gaitopt.control.period.build_touchdown`); ``gap`` the
+    foot's height above the tread under it at the located time (not ~0 when the foot met
+    a stair's front, where the ground jumps)."""
     F = np.asarray(impulse, float)
     ratio = abs(float(F[0])) / float(F[1]) if F[1] > 0 else float("inf")
     least = settings.min_step_length_fraction * step_length
     why = ""
-    if not lifted:
+    if abs(gap) > 1e-6:
+        why = f"the swing foot hit the front of a stair at x = {foot_x:.3f} m"
+    elif not lifted:
         why = "the swing foot had not lifted off since the step began"
     elif foot_vy >= 0:
         why = f"the swing foot was not descending (vertical velocity {foot_vy:+.3f} m/s)"

@@ -142,16 +142,18 @@ def reference_function(gait: Gait) -> ca.Function:
     return ca.Function("reference", [t], outs, ["t"], ["q_d", "dq_d", "ddq_d"])
 
 
-def reference_ground_contact(gait: Gait, model: BipedModel,
-                             end_fraction: float = 0.02) -> dict | None:
+def reference_ground_contact(gait: Gait, model: BipedModel, end_fraction: float = 0.02,
+                             stairs=None) -> dict | None:
     """Where the reference's swing foot comes back to the ground before the step's end
     (after it has lifted, and before the last ``end_fraction`` of the step), on the finest
     grid the gait carries: ``{"t", "height"}`` of its lowest such point, or None.  A walker
-    that tracks such a reference touches the ground mid-swing: a scuff."""
+    that tracks such a reference touches the ground mid-swing: a scuff.  With ``stairs``
+    (:class:`~gaitopt.control.stairs.Stairs`) heights are above the tread under the foot."""
     fine = "q_fine" in gait.info and "t_fine" in gait.info
     t = np.asarray(gait.info["t_fine"] if fine else gait.t, float)
     q = np.asarray(gait.info["q_fine"] if fine else gait.q, float)
-    y = np.array(model.swing_foot(q.T))[1]
+    foot = np.array(model.swing_foot(q.T))
+    y = foot[1] - (0.0 if stairs is None else stairs.ground(0.0, foot[0]))
     lifted = np.nonzero(y > 0)[0]
     if not len(lifted):
         return {"t": float(t[0]), "height": float(y.max())}

@@ -111,48 +111,58 @@ def _kneed_paragraph(rep, k: dict | None, prob, steps: int = 30) -> None:
         f"in the angles and {d[2]:.3f}, {d[3]:.3f} rad/s in the rates; " + walked)
 
 
-SLOPES = (0.05, -0.05)
+#: The five-link walk-control gait on these terrains: (summary key, name, override, NLP
+#: intervals; stairs up need a finer mesh for the verifier's between-point residual).
+TERRAINS = (("slopes", "slope+0.05", "terrain.slope=0.05", 60),
+            ("slopes", "slope-0.05", "terrain.slope=-0.05", 60),
+            ("stairs", "stairs+0.05", "terrain.step_height=0.05", 80),
+            ("stairs", "stairs-0.05", "terrain.step_height=-0.05", 60))
 
 
 def _slopes(ctx: ReproduceContext) -> None:
-    """walk-control down and up a slope of 0.05 rad, walked by computed torque."""
+    """walk-control down and up a slope of 0.05 rad and stairs of 5 cm, walked by computed
+    torque."""
     from gaitopt.app.spec import load_problem
     from gaitopt.app.workflows import run_simulation, write_nlp_results
     from gaitopt.control import SimulationSettings, Uncertainty, load_controller
     from gaitopt.nlp.solve import solve_problem
-    rep, rows, result = ctx.report, [], {}
+    rep, rows, result = ctx.report, [], {"slopes": {}, "stairs": {}}
     if ctx.quick:
-        rep.para("Walking on slopes: skipped in --quick.")
+        rep.para("Walking on slopes and stairs: skipped in --quick.")
         return
     ctc = load_controller(ctx.controllers / "ctc.toml")
-    for slope in SLOPES:
-        name = f"walk-control-slope{slope:+g}"
+    for key, label, override, intervals in TERRAINS:
+        name = f"walk-control-{label}"
         spec = load_problem(ctx.problems / "walk-control.toml",
-                            [f"terrain.slope={slope}", "nlp.intervals=60"])
+                            [override, f"nlp.intervals={intervals}"])
         nlp, res = solve_problem(spec)
         folder = ctx.out / "slopes" / name
         folder.mkdir(parents=True)
         s = write_nlp_results(folder, spec, nlp, res)
         if not res.success:
-            rows.append([f"{slope:+g}", s["status"], "", "", "", "", ""])
+            rows.append([label, s["status"], "", "", "", "", ""])
             continue
         sim, ss = run_simulation(ctc, res.gait, Uncertainty.case("none"), folder / "ctc",
                                  ctx.steps, SimulationSettings(steps=ctx.steps),
                                  model=nlp.model)
         g = res.gait
-        result[name] = {"step_period": g.step_period, "cost_of_transport":
-                        s["cost_of_transport"], "steps_completed": ss["steps_completed"],
-                        "mean_tracking_error": ss["mean_tracking_error"]}
-        rows.append([f"{slope:+g}", s["status"], f"{g.step_period:.4f}",
-                     f"{s['cost_of_transport']:.4f}",
-                     f"{-g.step_length * np.sin(slope):+.4f}", ss["steps_completed"],
+        rise = (spec.nlp.step_height if key == "stairs"
+                else -g.step_length * np.sin(spec.slope))
+        result[key][name] = {"step_period": g.step_period, "cost_of_transport":
+                             s["cost_of_transport"], "steps_completed": ss["steps_completed"],
+                             "mean_tracking_error": ss["mean_tracking_error"],
+                             "height_change_per_step": rise}
+        rows.append([label, s["status"], f"{g.step_period:.4f}",
+                     f"{s['cost_of_transport']:.4f}", f"{rise:+.4f}", ss["steps_completed"],
                      "–" if ss["mean_tracking_error"] is None
                      else f"{ss['mean_tracking_error']:.5f}"])
-    ctx.summary["slopes"] = result
+    ctx.summary.update(result)
     rep.para("The five-link walk-control gait on slopes (`[terrain] slope`, positive "
-             "downhill; the model in the slope's frame, gravity tilted), solved and then "
-             f"walked {ctx.steps} steps by computed torque (λ = {ctc.lam:g}):")
-    rep.table(["slope [rad]", "NLP", "period [s]", "cost of transport",
+             "downhill; the model in the slope's frame, gravity tilted) and stairs "
+             "(`[terrain] step_height`; one tread per step, its edges halfway between the "
+             "feet, the closed loop carrying the stance foot's place on the stairs), solved "
+             f"and then walked {ctx.steps} steps by computed torque (λ = {ctc.lam:g}):")
+    rep.table(["terrain", "NLP", "period [s]", "cost of transport",
                "height change per step [m]", "steps walked", "tracking error [rad]"], rows)
 
 
