@@ -176,8 +176,14 @@ def _chain_gaits(ctx: ReproduceContext) -> None:
     from gaitopt.model.chain import ChainModel, load_chain
     from gaitopt.nlp.chain_gait import ChainGaitSpec, solve_chain_gait
     rep, rows, result = ctx.report, [], {}
-    for name in ("compass-gait-powered", "kneed-walker-slope"):
-        prob = load_chain_gait_problem(ctx.problems / f"{name}.toml")
+    # each robot on level ground and down 0.05 rad (the kneed walker's file goes down)
+    runs = (("compass-gait-powered", "compass-gait-powered", ()),
+            ("compass-gait-powered-slope", "compass-gait-powered", ("terrain.slope=0.05",)),
+            ("kneed-walker-level", "kneed-walker-slope",
+             ("terrain.slope=0.0", "nlp.continuation=[]")),
+            ("kneed-walker-slope", "kneed-walker-slope", ()))
+    for name, file, overrides in runs:
+        prob = load_chain_gait_problem(ctx.problems / f"{file}.toml", overrides)
         folder = ctx.out / "chain" / name
         folder.mkdir(parents=True)
         s = run_chain_gait(prob, folder)
