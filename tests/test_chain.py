@@ -187,3 +187,18 @@ def test_the_thesis_robot_file_is_the_builtin_model(rng):
     th = rng.normal(size=5)
     assert np.abs(np.array(c.mass_matrix(th)) - np.array(b.mass_matrix_theta(th))).max() < 1e-12
     assert np.abs(np.array(c.gravity(th)) - np.array(b.gravity_theta(th))).max() < 1e-12
+
+
+def test_compass_gait_cycle_as_commonly_quoted_from_goswami_1998():
+    """The 3° cycle of Goswami, Thuilot and Espiau (1998) is commonly quoted as the
+    post-impact state (θ_ns, θ_s, θ̇_ns, θ̇_s) = (0.3234, -0.2187, -0.3772, -1.0918), angles
+    from the vertical.  Those four numbers are reproduced at g = 9.8 (not the preset's
+    9.81: the rates scale as √g, the angles and multipliers not at all), compared in
+    magnitude since the rates' sign convention differs between authors.  (Recalled, not
+    checked against the paper, which could not be opened here.)"""
+    from dataclasses import replace
+    gamma = np.radians(3.0)
+    lc = PassiveStepMap(ChainModel(replace(COMPASS, g=9.8), gamma)).limit_cycle(COMPASS_GUESS, 0.73)
+    st, sw, w_st, w_sw = lc.fixed_point
+    ours = np.abs([sw - gamma, st + gamma, w_sw, w_st])
+    assert np.abs(ours - [0.3234, 0.2187, 0.3772, 1.0918]).max() < 5e-5

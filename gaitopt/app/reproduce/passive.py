@@ -3,7 +3,7 @@ the compass gait (Goswami et al. 1998) and the simplest walker (Garcia et al. 19
 from the general chain model, with multipliers by sensitivities."""
 from __future__ import annotations
 
-from gaitopt.app.passive import load_passive_problem, run_limit_cycle
+from gaitopt.app.passive import load_passive_problem, run_limit_cycle, step_map
 from gaitopt.app.reproduce.context import ReproduceContext
 from gaitopt.core.errors import SolverError
 
@@ -11,6 +11,9 @@ import numpy as np
 
 #: Garcia et al. (1998), γ = 0.009, the stable gait's post-impact stance angle and rate.
 GARCIA_1998 = {"theta": 0.20031090049, "theta_rate": -0.19983247291}
+#: Goswami et al. (1998), 3°, the post-impact state (θ_ns, θ_s, θ̇_ns, θ̇_s) from the
+#: vertical as commonly quoted (recalled; the paper could not be opened here).
+GOSWAMI_1998 = (0.3234, -0.2187, -0.3772, -1.0918)
 
 
 def passive_stage(ctx: ReproduceContext) -> None:
@@ -60,6 +63,7 @@ def passive_stage(ctx: ReproduceContext) -> None:
                  f"{GARCIA_1998['theta_rate']:.11f}: agreement to "
                  f"{max(abs(-th - GARCIA_1998['theta']), abs(-w - GARCIA_1998['theta_rate'])):.1e} "
                  "(the limit β → 0 by extrapolation from β = 1e-6, 2e-6).")
+    _compass_paragraph(rep, ctx)
     _kneed_paragraph(rep, result.get("kneed-walker-passive"),
                      load_passive_problem(ctx.problems / "kneed-walker-passive.toml"))
     rep.figure("passive/compass-gait/phase.png", "The compass gait's limit cycle")
@@ -76,11 +80,35 @@ KNEED_LISTED = (0.187700106303669, -0.288437140111164, -0.288437140111164,
                 -1.101439041094875, -0.039885255927632, -0.039885255927632)
 
 
+def _compass_paragraph(rep, ctx: ReproduceContext) -> None:
+    """The compass gait's cycle at g = 9.8 beside the commonly quoted one."""
+    from dataclasses import replace
+    prob = load_passive_problem(ctx.problems / "compass-gait.toml")
+    P = step_map(replace(prob.robot, g=9.8), prob.slope, 0.0)
+    try:
+        lc = P.limit_cycle(np.array(prob.guess), prob.period)
+    except SolverError as exc:
+        rep.para(f"The compass gait at g = 9.8: no cycle ({exc}).")
+        return
+    st, sw, w_st, w_sw = lc.fixed_point
+    ours = np.abs([sw - prob.slope, st + prob.slope, w_sw, w_st])
+    quoted = np.abs(GOSWAMI_1998)
+    rep.para("The compass gait's 3° cycle is commonly quoted from Goswami et al. (1998) as "
+             "(θ_ns, θ_s, θ̇_ns, θ̇_s) = (" + ", ".join(f"{v:+.4f}" for v in GOSWAMI_1998)
+             + ") from the vertical, just after impact. With g = 9.8 (the preset has 9.81; "
+             "rates scale as √g, angles and multipliers do not) gaitopt's cycle has the "
+             "magnitudes (" + ", ".join(f"{v:.5f}" for v in ours) + f"): agreement to "
+             f"{np.abs(ours - quoted).max():.1e}, "
+             + ("within" if np.abs(ours - quoted).max() < 5e-5 else "outside")
+             + f" the quoted digits; step period "
+             f"{lc.step_period:.5f} s. (The quoted values are recalled, not checked against "
+             "the paper, which could not be opened here.)")
+
+
 def _kneed_paragraph(rep, k: dict | None, prob, steps: int = 30) -> None:
     """The kneed walker's knee strike and locks, and the listed start state walked."""
     if not k:
         return
-    from gaitopt.app.passive import step_map
     ks = k["knee_strike"]
     gamma = prob.slope
     q1, q2, _, w1, w2, _ = KNEED_LISTED
