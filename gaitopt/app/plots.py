@@ -269,21 +269,25 @@ def torques_one_step(sim, step: int = 5, title: str = "") -> Figure:
 
 def walk_animation(sim, joint_positions, path, fps: int = 25) -> None:
     """Animated GIF of the controlled walk (Pillow writer), the stance foot advancing at
-    every heel strike."""
+    every heel strike (and climbing, on stairs: the treads drawn)."""
     from matplotlib.animation import FuncAnimation, PillowWriter
     fig = Figure(figsize=(7, 3.2))
     ax = fig.add_subplot()
-    offsets = np.zeros(len(sim.t))
-    x0 = 0.0
+    offsets, lift = np.zeros(len(sim.t)), np.zeros(len(sim.t))
+    xs, st = np.asarray(sim.stance_positions, float), sim.stairs
     bounds = list(sim.step_start) + [len(sim.t)]
     for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
-        offsets[a:b] = x0
-        if b - 1 >= a:
-            x0 += float(np.array(joint_positions(sim.q[b - 1]))[0, 5])
+        offsets[a:b] = xs[min(k, len(xs) - 1)]
+        lift[a:b] = 0.0 if st is None else st.stair(offsets[a]) * st.height
+    x0 = float(xs[-1])
     frames = np.arange(0, len(sim.t), max(1, int(round(1.0 / fps / max(np.median(np.diff(sim.t)), 1e-4)))))
-    ax.axhline(0, color="k", lw=0.8)
+    if st is None:
+        ax.axhline(0, color="k", lw=0.8)
+    else:
+        gx = np.linspace(-0.5, x0 + 0.5, 2000)
+        ax.step(gx, st.stair(gx) * st.height, where="post", color="k", lw=0.8)
     ax.set_xlim(-0.5, x0 + 0.5)
-    ax.set_ylim(-0.05, 1.3)
+    ax.set_ylim(min(-0.05, float(lift.min()) - 0.05), 1.3 + max(0.0, float(lift.max())))
     ax.set_aspect("equal")
     stance, = ax.plot([], [], "-", color="C0", lw=2)
     swing, = ax.plot([], [], "--", color="C3", lw=2)
@@ -291,6 +295,7 @@ def walk_animation(sim, joint_positions, path, fps: int = 25) -> None:
     def draw(i):
         P = np.array(joint_positions(sim.q[i]))
         P[0] += offsets[i]
+        P[1] += lift[i]
         stance.set_data(P[0, [0, 1, 2, 3]], P[1, [0, 1, 2, 3]])
         swing.set_data(P[0, [2, 4, 5]], P[1, [2, 4, 5]])
         return stance, swing
