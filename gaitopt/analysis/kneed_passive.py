@@ -21,10 +21,12 @@ prevented, as in the passive-walking literature.
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import casadi as ca
 import numpy as np
 
-from gaitopt.analysis.passive import LimitCycle, newton_fixed_point
+from gaitopt.analysis.passive import LimitCycle, newton_fixed_point, sample_flow
 from gaitopt.core.errors import SolverError
 from gaitopt.model.chain import ChainModel
 from gaitopt.model.knee_lock import KneeLockModel
@@ -170,15 +172,15 @@ class KneedStepMap:
              k["old_stance_foot_lift_rate"] < 0)) if bad]
         if why:
             raise SolverError("the cycle found is not physical: " + "; ".join(why))
-        return LimitCycle(**{**vars(lc), "details": details})
+        return replace(lc, details=details)
 
     def checks(self, lc: LimitCycle, T1: float, T2: float, samples: int = 400) -> dict:
         """The knee strike, the locks' torques and the swing foot's clearance on a cycle."""
         kl = self.locks
         z = np.r_[lc.fixed_point, T1, T2]
         xu1, xl1, xl2, _ = (np.array(v).ravel() for v in self.parts(z))
-        t, th, _, _ = self.trajectory(lc, samples, times=(T1, T2))
         xs = self._phase_states(lc, samples, (T1, T2))
+        th = self._angles(*xs)[0]
         stance = [float(np.array(kl.free_lock_torque(x)).ravel()[0]) for x in xs[0]]
         locked = np.array([np.array(kl.locked_lock_torque(x)).ravel() for x in xs[1]])
         feet = np.array([np.array(self.model.swing_foot(q)).ravel() for q in th])
@@ -215,16 +217,22 @@ class KneedStepMap:
         return float(E(th_u, dth_u)) - float(E(th_l, dth_l))
 
     def _phase_states(self, lc: LimitCycle, samples: int, times):
+        """The knee-free and locked phases sampled (one CVODES run each, on a grid)."""
         T1, T2 = times
         n1 = max(2, int(round(samples * T1 / (T1 + T2))))
         kl = self.locks
-        xu0 = np.array(kl.release(lc.fixed_point)).ravel()
-        free = [np.array(self._flow_free(x0=xu0, p=max(t, 1e-12))["xf"]).ravel()
-                for t in np.linspace(0, T1, n1 + 1)]
+        free = sample_flow(kl.free_dynamics, 2 * kl.n_free, n1)(
+            np.array(kl.release(lc.fixed_point)).ravel(), T1)
         xk = np.array(kl.knee_strike(free[-1])).ravel()
-        locked = [np.array(self._flow_locked(x0=xk, p=max(t, 1e-12))["xf"]).ravel()
-                  for t in np.linspace(0, T2, samples - n1 + 1)]
+        locked = sample_flow(kl.locked_dynamics, 2 * kl.n_locked, samples - n1)(xk, T2)
         return free, locked
+
+    def _angles(self, free, locked) -> tuple[np.ndarray, np.ndarray]:
+        """θ and θ̇ of the chain at the phases' samples."""
+        kl = self.locks
+        rows = [kl.free_theta(x) for x in free] + [kl.locked_theta(x) for x in locked]
+        return (np.array([np.array(a).ravel() for a, _ in rows]),
+                np.array([np.array(b).ravel() for _, b in rows]))
 
     def trajectory(self, lc: LimitCycle, samples: int = 400, times=None):
         """The cycle sampled in the chain's angles: t, θ, θ̇ and the phase (0 knee free,
@@ -232,10 +240,7 @@ class KneedStepMap:
         times = times or (lc.details["knee_strike"]["time"],
                           lc.details["knee_strike"]["time_after_knee_strike"])
         free, locked = self._phase_states(lc, samples, times)
-        kl = self.locks
-        rows = [kl.free_theta(x) for x in free] + [kl.locked_theta(x) for x in locked]
-        th = np.array([np.array(a).ravel() for a, _ in rows])
-        dth = np.array([np.array(b).ravel() for _, b in rows])
+        th, dth = self._angles(free, locked)
         T1, T2 = times
         t = np.r_[np.linspace(0, T1, len(free)), T1 + np.linspace(0, T2, len(locked))]
         return t, th, dth, np.r_[np.zeros(len(free)), np.ones(len(locked))]

@@ -196,8 +196,22 @@ class PassiveStepMap:
         """The cycle sampled: t, θ (samples+1, n), θ̇."""
         n = self.model.n
         t = np.linspace(0.0, lc.step_period, samples + 1)
-        X = np.array([np.array(self.flow(lc.fixed_point, max(ti, 1e-12))).ravel() for ti in t])
+        X = sample_flow(self.vector_field, 2 * n, samples)(lc.fixed_point, lc.step_period)
         return t, X[:, :n], X[:, n:]
+
+
+def sample_flow(f: ca.Function, size: int, samples: int, tol: float = 1e-12):
+    """``(x0, T) -> X`` (samples+1, size): the flow of ẋ = f(x) at samples+1 equally spaced
+    times over [0, T], by one CVODES run with an output grid."""
+    x, T = ca.SX.sym("x", size), ca.SX.sym("T")
+    grid = list(np.linspace(0.0, 1.0, samples + 1)[1:])
+    F = ca.integrator("sampled_flow", "cvodes", {"x": x, "p": T, "ode": T * f(x)}, 0.0, grid,
+                      {"abstol": tol, "reltol": tol, "max_num_steps": 100000})
+
+    def run(x0, T_end) -> np.ndarray:
+        xf = np.array(F(x0=np.asarray(x0, float), p=float(T_end))["xf"])
+        return np.vstack([np.asarray(x0, float), xf.T])
+    return run
 
 
 def newton_fixed_point(residual, z0: np.ndarray, n_times: int, max_iter: int = 40,
