@@ -162,15 +162,29 @@ def _sundials_quiet():
             os.close(devnull)
 
 
+class _PlainCall:
+    """An ordinary Function call with :class:`~gaitopt.core.codegen.BufferedCall`'s
+    interface (outputs flattened column by column), for the ``fast=False`` designer."""
+
+    def __init__(self, fn: ca.Function):
+        self.fn = fn
+
+    def __call__(self, *args):
+        full = list(args) + [ca.DM.zeros(self.fn.sparsity_in(i))
+                             for i in range(len(args), self.fn.n_in())]
+        return [np.array(r).ravel(order="F") for r in self.fn.call(full)]
+
+
 class GaitDesigner:
     """Designs one step from the constraint functions; build once, call :meth:`design` often."""
 
     def __init__(self, model: BipedModel, design: GaitDesign,
                  settings: IntegratorSettings | None = None, *, fast: bool = True):
         """``fast=False`` is the implementation before the compiled DAE (the in-process
-        DAE, IDAS restarted at every output interval), kept for the benchmark and the
-        tests that show both give the same gait."""
+        DAE, IDAS restarted at every output interval, ordinary Function calls, no memo),
+        kept for the benchmark and the tests that show both give the same gait."""
         self.model = model
+        self.fast = fast
         self.max_run = 16 if fast else 1
         self.gait_design = design
         self.settings = settings or IntegratorSettings()
@@ -190,7 +204,12 @@ class GaitDesigner:
                                    [ca.vertcat(model.swing_foot(q), q[4],
                                                self.gc.swing_monitor(q, dq),
                                                model.joint_positions(q)[1, 2])], ["x"], ["e"])
-        self._ddq = ca.Function("gait_consistent_ddq", [x], [ca.solve(A, b)], ["x"], ["ddq"])
+        self._ddq_fn = ca.Function("gait_consistent_ddq", [x], [ca.solve(A, b)], ["x"], ["ddq"])
+        # single-state calls through buffers (0.3 µs of call overhead instead of ~25 µs)
+        self._call = codegen.BufferedCall if fast else _PlainCall
+        self._ddq = self._call(self._ddq_fn)
+        self._events_one = self._call(self._events)
+        self._memo: dict | None = {} if fast else None
 
     @staticmethod
     def _compiled_dae(model: BipedModel, design: GaitDesign,
@@ -235,26 +254,44 @@ class GaitDesigner:
         IDAS is not restarted at the outputs, which is what makes a step fast: a restart
         costs the order and step-size ramp-up of BDF (about 10x for 2 ms intervals)."""
         if n not in self._grids:
-            self._grids[n] = self._integrator(n)
-        z0 = np.array(self._ddq(x)).ravel()
+            self._grids[n] = self._call(self._integrator(n))
+        z0 = self._ddq(x)[0]
         if not np.all(np.isfinite(z0)):
             raise StepFailed("singular algebraic system")
         f0 = np.r_[x[5:], z0]
         try:
-            out = self._grids[n](x0=np.zeros(10), z0=z0, p=np.r_[n * h, x, f0, self._design_values])
+            xf = self._grids[n](np.zeros(10), z0, np.r_[n * h, x, f0, self._design_values])[0]
         except RuntimeError as exc:
             raise StepFailed(str(exc).strip().splitlines()[-1]) from None
         frac = np.arange(1, n + 1) / n
-        return x[:, None] + n * h * f0[:, None] * frac[None, :] + np.array(out["xf"])
+        return x[:, None] + n * h * f0[:, None] * frac[None, :] + xf.reshape(n, 10).T
 
     def _integrate(self, x: np.ndarray, h: float) -> np.ndarray:
-        """The state after one interval of length h (a fresh IDAS run)."""
-        return self._integrate_outputs(x, h, 1)[:, 0]
+        """The state after one interval of length h (a fresh IDAS run).  Memoised on (x, h):
+        locating an event asks for the same runs again (the interval's end, the located
+        point, a second candidate event on the same interval), and an IDAS run is
+        deterministic, so a repeat is the same numbers without the run."""
+        if self._memo is None:
+            return self._integrate_outputs(x, h, 1)[:, 0]
+        key = (x.tobytes(), float(h))
+        hit = self._memo.get(key)
+        if hit is None:
+            if len(self._memo) > 256:
+                self._memo.clear()
+            try:
+                hit = self._integrate_outputs(x, h, 1)[:, 0]
+            except StepFailed as exc:
+                hit = exc
+            self._memo[key] = hit
+        if isinstance(hit, StepFailed):
+            raise hit
+        return hit.copy()
 
     def _event_values(self, x: np.ndarray) -> np.ndarray:
         """x_e, y_e, q4, m, hip height (one state, or a row per column of states)."""
-        e = np.array(self._events(x))
-        return e.ravel() if x.ndim == 1 else e.T
+        if x.ndim == 1:
+            return self._events_one(x)[0]
+        return np.array(self._events(x)).T
 
     def _locate(self, x: np.ndarray, h_hi: float, g, g_tol: float = 0.0) -> float:
         """Smallest h in (0, h_hi] with g(state(h)) >= 0, given g(state(0)) < 0; an IDAS
@@ -329,6 +366,8 @@ class GaitDesigner:
 
     def _design(self, q0, dq0, policy: InjectionPolicy | None, schedule=None) -> Gait:
         wall0 = time.perf_counter()
+        if self._memo is not None:
+            self._memo.clear()        # repeats are reused within a step, never across calls
         q0 = np.asarray(q0, float)
         dq0 = np.zeros(5) if dq0 is None else np.asarray(dq0, float)
         run = StepRun(self, q0, dq0, policy or InjectionPolicy(), schedule)
@@ -354,7 +393,7 @@ class GaitDesigner:
     def _assemble(self, t, xs, injections, heel, status, reason) -> Gait:
         m = self.model
         Q, DQ = xs[:, :5], xs[:, 5:]
-        DDQ = np.array(self._ddq(xs.T)).T
+        DDQ = np.array(self._ddq_fn(xs.T)).T
         K = np.array(m.kinetic_energy(Q.T, DQ.T)).ravel()
         # at rest (before the start injection) the DAE defines no ddq: use the right limit
         for k in range(len(t) - 2, -1, -1):
