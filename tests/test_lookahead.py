@@ -16,8 +16,9 @@ from gaitopt.design.dae import GaitDesigner
 from gaitopt.model.biped import BipedModel
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
-# the start energies the start-energy search found for restore_monitor (gaitopt 0.4's files)
-RESTORE_MONITOR_START = {1: 3.633, 2: 8.295, 3: 8.295, 4: 10.456}
+# the start energies the start-energy search finds for restore_monitor (see
+# gaitopt.app.reproduce.design.RESTORE_MONITOR_START)
+RESTORE_MONITOR_START = {1: 3.633, 2: 8.289, 3: 8.289, 4: 10.542}
 
 
 def _case(k: int):

@@ -161,9 +161,11 @@ def _bench_design(row: _Rows, model, P) -> None:
     q0 = np.array(spec4.initial.q)
     fast = GaitDesigner(model, spec4.design, spec4.integrator)
     before = GaitDesigner(model, spec4.design, spec4.integrator, fast=False)
-    old = replace(spec4.injection, policy="restore_monitor", start_energy=10.456)
+    from gaitopt.app.reproduce.design import RESTORE_MONITOR_START
+    old = replace(spec4.injection, policy="restore_monitor",
+                  start_energy=RESTORE_MONITOR_START["thesis-case4"])
     gait = fast.design(q0, None, old)
-    row("one designed step, restore_monitor (IDAS, case 4, 40 injections)",
+    row(f"one designed step, restore_monitor (IDAS, case 4, {len(gait.injections)} injections)",
         _median_time(lambda: fast.design(q0, None, old), 5), "s",
         _median_time(lambda: before.design(q0, None, old), 3), "before the compiled DAE")
     row("one designed step, fewest look-ahead (case 4)",
@@ -173,7 +175,7 @@ def _bench_design(row: _Rows, model, P) -> None:
     row("one designed step, fewest look-ahead (case 2)",
         _median_time(lambda: fast2.design(np.array(spec2.initial.q), None, spec2.injection), 3),
         "s")
-    row("a step with given injections (replay, case 4, 40 injections)",
+    row(f"a step with given injections (replay, case 4, {len(gait.injections)} injections)",
         _median_time(lambda: fast.replay(q0, None, gait.injections), 5) * 1e3, "ms",
         _median_time(lambda: before.replay(q0, None, gait.injections), 3) * 1e3, "before the compiled DAE")
     auto = replace(spec4, start_search=_start_search(spec4))

@@ -162,6 +162,17 @@ def _sundials_quiet():
             os.close(devnull)
 
 
+def _hermite_root(g0: float, d0: float, g1: float, d1: float) -> float:
+    """The first root in [0, 1] of the cubic Hermite interpolant with values g0 < 0 <= g1
+    and slopes d0, d1 (per unit interval) at 0 and 1; the secant root if it has none."""
+    # p(s) = a s³ + b s² + d0 s + g0
+    a = 2 * (g0 - g1) + d0 + d1
+    b = 3 * (g1 - g0) - 2 * d0 - d1
+    roots = np.roots([a, b, d0, g0]) if abs(a) + abs(b) > 0 else np.roots([d0, g0])
+    real = sorted(r.real for r in roots if abs(r.imag) < 1e-12 and -1e-12 <= r.real <= 1 + 1e-12)
+    return float(real[0]) if real else g0 / (g0 - g1)
+
+
 class _PlainCall:
     """An ordinary Function call with :class:`~gaitopt.core.codegen.BufferedCall`'s
     interface (outputs flattened column by column), for the ``fast=False`` designer."""
@@ -209,6 +220,10 @@ class GaitDesigner:
         self._call = codegen.BufferedCall if fast else _PlainCall
         self._ddq = self._call(self._ddq_fn)
         self._events_one = self._call(self._events)
+        self._monitor = self._call(self.gc.swing_monitor)       # (q, dq) -> [m]
+        self._energy = self._call(model.energy)                 # (q, dq) -> [V]
+        self._direction = self._call(self.gc.injection_direction)   # q -> [δ]
+        self._mass = self._call(model.mass_matrix)              # q -> [D, by columns]
         self._memo: dict | None = {} if fast else None
 
     @staticmethod
@@ -295,30 +310,86 @@ class GaitDesigner:
 
     def _locate(self, x: np.ndarray, h_hi: float, g, g_tol: float = 0.0) -> float:
         """Smallest h in (0, h_hi] with g(state(h)) >= 0, given g(state(0)) < 0; an IDAS
-        failure counts as "past the event" (the solution ceases to exist beyond an impasse)."""
+        failure counts as "past the event" (the solution ceases to exist beyond an impasse).
+
+        It starts from the root of the cubic Hermite interpolant of g on the interval (g and
+        dg/dt at both ends) and polishes it by Newton's method on IDAS runs, inside a bracket
+        that it keeps, to the root itself (time ``event_tol``; an impasse also within
+        0 <= g <= ``g_tol``), so that where it stops does not depend on how it got there;
+        Illinois false position is the fall-back.  Two or three runs instead of five to
+        ten."""
         def g_at(h: float) -> float | None:
             try:
                 return g(self._integrate(x, h))
             except StepFailed:
                 return None
-        return first_crossing(g_at, h_hi, g(x), self.settings.event_tol, g_tol)
+        tol = self.settings.event_tol
+        g0 = g(x)
+        h = self._newton_event(x, h_hi, g, g0, tol, g_tol)
+        return h if h is not None else first_crossing(g_at, h_hi, g0, tol, g_tol)
+
+    def _rate(self, g, x: np.ndarray, eps: float = 1e-7) -> float:
+        """dg/dt at the state x along the DAE's solution (central difference along ẋ)."""
+        f = np.r_[x[5:], self._ddq(x)[0]]
+        return (g(x + eps * f) - g(x - eps * f)) / (2 * eps)
+
+    def _newton_event(self, x, h_hi, g, g0, tol, g_tol, max_iter: int = 12) -> float | None:
+        """The event by Hermite start and safeguarded Newton (see :meth:`_locate`), or None
+        to fall back."""
+        r0 = self._rate(g, x)
+        try:
+            x1 = self._integrate(x, h_hi)
+        except StepFailed:                 # the interval ends past a singular point
+            x1 = None
+        if x1 is None:
+            t = -g0 / r0 if r0 > 0 else 0.5 * h_hi          # Newton from the start
+        else:
+            g1 = g(x1)
+            if not g1 >= 0:
+                return None
+            t = _hermite_root(g0, r0 * h_hi, g1, self._rate(g, x1) * h_hi) * h_hi
+        lo, hi = 0.0, h_hi
+        for _ in range(max_iter):
+            if not lo < t < hi:
+                t = 0.5 * (lo + hi)               # Newton left the bracket: bisect
+            try:
+                xt = self._integrate(x, t)
+            except StepFailed:
+                hi, t = t, 0.5 * (lo + t)
+                continue
+            gt = g(xt)
+            if gt >= 0:
+                hi = t
+            else:
+                lo = t
+            if hi - lo <= tol:
+                return hi
+            step = -gt / self._rate(g, xt)
+            if not np.isfinite(step):
+                return None
+            # converged in time; an impasse also needs |m| within its band of the threshold
+            if 0 <= gt <= max(g_tol, 0.0) and abs(step) <= 0.5 * tol:
+                return t
+            # aim just past the root, so that the next point closes the bracket from above
+            t = t + step + 0.25 * tol
+        return None
 
     def _jump_for_energy(self, q: np.ndarray, dq: np.ndarray, energy: float,
                          sign: float) -> np.ndarray:
         """The jump sign·u·δ (u >= 0) along the injection direction that adds ``energy`` J:
         ΔV = u (δᵀD dq) sign + u² (δᵀD δ)/2, solved for u."""
-        delta = np.array(self.gc.injection_direction(q)).ravel()
-        D = np.array(self.model.mass_matrix(q))
+        delta = self._direction(q)[0]
+        D = self._mass(q)[0].reshape(5, 5)            # symmetric: rows = columns
         a, b = float(delta @ D @ dq), float(delta @ D @ delta)
         u = (-sign * a + math.sqrt(max(a * a + 2 * b * energy, 0.0))) / b
         return sign * u * delta
 
     def _growth_sign(self, q: np.ndarray, dq: np.ndarray) -> float:
         """The sign of a jump along δ that makes |m| grow (away from the impasse)."""
-        delta = np.array(self.gc.injection_direction(q)).ravel()
+        delta = self._direction(q)[0]
         eps = 1e-6 * max(1.0, float(np.linalg.norm(dq)))
-        m_plus = abs(float(self.gc.swing_monitor(q, dq + eps * delta)))
-        return 1.0 if m_plus >= abs(float(self.gc.swing_monitor(q, dq - eps * delta))) else -1.0
+        m_plus = abs(float(self._monitor(q, dq + eps * delta)[0][0]))
+        return 1.0 if m_plus >= abs(float(self._monitor(q, dq - eps * delta)[0][0])) else -1.0
 
     def _injection(self, q: np.ndarray, dq: np.ndarray, policy: InjectionPolicy,
                    kind: str) -> np.ndarray:
@@ -332,10 +403,10 @@ class GaitDesigner:
         sign = self._growth_sign(q, dq)
         if policy.policy == "fixed_energy":
             return self._jump_for_energy(q, dq, policy.energy, sign)
-        delta = np.array(self.gc.injection_direction(q)).ravel()
+        delta = self._direction(q)[0]
 
         def mon(c: float) -> float:
-            return abs(float(self.gc.swing_monitor(q, dq + c * delta)))
+            return abs(float(self._monitor(q, dq + c * delta)[0][0]))
 
         target = policy.monitor_target
         c_hi = 0.1 * max(1.0, float(np.linalg.norm(dq)))

@@ -57,15 +57,15 @@ class StepRun:
 
     def apply_jump(self, jump: np.ndarray, kind: str) -> None:
         """Add ``jump`` to the velocities now, recorded as an injection with its ΔV."""
-        d, model = self.d, self.d.model
+        d = self.d
         q, dq = self.x[:5], self.x[5:]
-        m_before = float(d.gc.swing_monitor(q, dq))
-        V_before = float(model.energy(q, dq))
+        m_before = float(d._monitor(q, dq)[0][0])
+        V_before = float(d._energy(q, dq)[0][0])
         x = np.r_[q, dq + jump]
         self.injections.append(Injection(
-            t=float(self.t), dV=float(model.energy(q, x[5:])) - V_before, dq_jump=tuple(jump),
-            kind=kind, monitor_before=m_before,
-            monitor_after=float(d.gc.swing_monitor(q, x[5:]))))
+            t=float(self.t), dV=float(d._energy(q, x[5:])[0][0]) - V_before,
+            dq_jump=tuple(jump), kind=kind, monitor_before=m_before,
+            monitor_after=float(d._monitor(q, x[5:])[0][0])))
         self.record(self.t, x)
         self.m_last, self.run_length = self.injections[-1].monitor_after, 1
 

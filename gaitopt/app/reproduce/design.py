@@ -85,9 +85,11 @@ def design_stage(ctx: ReproduceContext) -> None:
     ctx.designed, ctx.fast = designed, fast
 
 
-# start energies the start-energy search found for restore_monitor (gaitopt 0.4's files)
-RESTORE_MONITOR_START = {"thesis-case1": 3.633, "thesis-case2": 8.295,
-                         "thesis-case3": 8.295, "thesis-case4": 10.456}
+# start energies the start-energy search finds for restore_monitor (gaitopt design
+# problems/thesis-caseK.toml --set injection.policy=restore_monitor --set
+# injection.start_energy=auto)
+RESTORE_MONITOR_START = {"thesis-case1": 3.633, "thesis-case2": 8.289,
+                         "thesis-case3": 8.289, "thesis-case4": 10.542}
 
 
 def _policy_table(specs, designed) -> list[list]:
