@@ -50,6 +50,7 @@ def design_stage(ctx: ReproduceContext) -> None:
                 r["energy_input_mid_step"], r["energy_input"], r["repeatability_error"]]
                for r in rows])
     mids = [r["energy_input_mid_step"] for r in rows]
+    counts = [p[3] for p in policies if p[2] == "fewest"]
     claims = [
         ["step period at Vp = 1.4502 m/s", "≈ 0.32 s", f"{fast['step_period']:.3f} s",
          verdict(abs(fast["step_period"] - 0.32) < 0.02, "")],
@@ -65,13 +66,14 @@ def design_stage(ctx: ReproduceContext) -> None:
                  "the DAE is singular at rest (∂V/∂q̇ = D q̇ = 0), so it must be")],
         ["second, mid-step input only for fast walking", "yes",
          ", ".join(f"{r['speed']}: {n} injections, {m:.1f} J" for r, m, n in zip(
-             rows, mids, [p[3] for p in policies if p[2] == "fewest"])),
+             rows, mids, counts)),
          verdict(mids[0] < 0.1 * mids[-1], "gaitopt needs mid-step input at every speed: with "
                  "S1-S4 held exactly, impasse points appear at all four speeds. No start "
                  "energy alone completes a step (a larger one flings the swing leg up), no "
                  "single mid-step jump completes one, and a constant-energy arc from an "
-                 "impasse lifts the swing foot, so the look-ahead still needs 10-27 "
-                 "injections (the fewest it finds, an upper bound)")],
+                 "impasse lifts the swing foot, so the look-ahead still needs "
+                 f"{min(counts)}-{max(counts)} injections (the fewest it finds, an upper "
+                 "bound)")],
         ["energy input grows with speed", "yes",
          ", ".join(f"{r['energy_input']:.1f}" for r in rows) + " J",
          verdict(energy["energy_input_grows_with_speed"], "")],
