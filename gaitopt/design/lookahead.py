@@ -13,7 +13,7 @@ The rules, at each impasse:
 1. **Shoot.** Every candidate below is a shot as described; nothing is estimated.
 2. **Finish.** Once the swing foot is ahead of the stance foot, shoot ``lookahead_count``
    energies geometrically spaced in [``lookahead_max_energy``/256,
-   ``lookahead_max_energy``].  If some complete the step acceptably — a heel strike ahead
+   ``lookahead_max_energy``], upwards, up to the first that completes.  If some complete the step acceptably — a heel strike ahead
    of the stance foot with a physical impact (positive normal impulse, old stance foot
    lifting off), the swing knee never bent backward, the swing foot never in the ground
    behind the stance foot — take the least such ΔE, refined by bisection to
@@ -86,10 +86,10 @@ def _finish(sh: Shooter) -> StepRun | None:
     if sh.foot[0] <= 0:
         return None
     grid = p.lookahead_max_energy * np.geomspace(1 / 256, 1.0, p.lookahead_count)
-    done = [i for i, E in enumerate(grid) if acceptable(sh.shoot(float(E)))]
-    if not done:
+    # the least acceptable grid energy: the grid is shot upwards and stops at the first
+    i = next((i for i, E in enumerate(grid) if acceptable(sh.shoot(float(E)))), None)
+    if i is None:
         return None
-    i = done[0]
     if i == 0:
         return sh.shoot(float(grid[0]))
     lo, hi = float(grid[i - 1]), float(grid[i])
