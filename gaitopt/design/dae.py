@@ -37,107 +37,22 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass
 from typing import Sequence
 
 import casadi as ca
 import numpy as np
 
-from gaitopt.core.errors import SpecError
 from gaitopt.core.gait import Gait, HeelStrike, Injection
 from gaitopt.core import codegen
 from gaitopt.design.constraint_functions import (GaitConstraints, GaitDesign,
                                                  constraint_expressions)
 from gaitopt.model.impact import impact_is_physical
 from gaitopt.model.biped import BipedModel
-from gaitopt.core.rootfind import first_crossing
+from gaitopt.core.rootfind import first_crossing, newton_crossing
+from gaitopt.design.settings import POLICIES, InjectionPolicy, IntegratorSettings  # noqa: F401 (re-exported)
 from gaitopt.design.step_run import StepFailed, StepRun
 
 log = logging.getLogger(__name__)
-
-POLICIES = ("fewest", "restore_monitor", "fixed_energy", "none")
-
-
-@dataclass(frozen=True)
-class InjectionPolicy:
-    """How energy is put in at the start of the step and at impasse points.
-
-    Attributes:
-        policy: ``restore_monitor`` | ``fixed_energy`` | ``none``.
-        start_energy: energy given to the swing leg at the start from rest [J], > 0.
-        monitor_threshold: |m| below which an impasse is declared, in (0, 1).
-        monitor_target: |m| after a ``restore_monitor`` jump, in (threshold, 1).
-        energy: energy of each ``fixed_energy`` jump [J], > 0.
-        max_injections: stop after this many mid-step injections.
-        lookahead_max_energy: ``fewest``: the largest single mid-step injection tried [J].
-        lookahead_count: ``fewest``: energies shot per impasse (>= 2).
-    """
-
-    policy: str = "restore_monitor"
-    start_energy: float = 8.0
-    monitor_threshold: float = 0.1
-    monitor_target: float = 0.15
-    energy: float = 1.0
-    max_injections: int = 200
-    lookahead_max_energy: float = 20.0
-    lookahead_count: int = 12
-
-    def __post_init__(self) -> None:
-        if self.policy not in POLICIES:
-            raise SpecError(f"unknown policy '{self.policy}'; expected one of "
-                            f"{', '.join(POLICIES)}", key="injection.policy")
-        if not self.start_energy > 0:
-            raise SpecError(f"{self.start_energy} J is not allowed; must be > 0 (the DAE is "
-                            "singular at rest)", key="injection.start_energy")
-        if not 0 < self.monitor_threshold < 1:
-            raise SpecError("must lie in (0, 1)", key="injection.monitor_threshold")
-        if not self.monitor_threshold < self.monitor_target < 1:
-            raise SpecError("must lie in (monitor_threshold, 1)", key="injection.monitor_target")
-        if not self.energy > 0:
-            raise SpecError(f"{self.energy} J is not allowed; must be > 0", key="injection.energy")
-        if not self.lookahead_max_energy > 0:
-            raise SpecError(f"{self.lookahead_max_energy} J is not allowed; must be > 0",
-                            key="injection.lookahead_max_energy")
-        if not (isinstance(self.lookahead_count, int) and self.lookahead_count >= 2):
-            raise SpecError("must be a whole number >= 2", key="injection.lookahead_count")
-        if not (isinstance(self.max_injections, int) and self.max_injections >= 0):
-            raise SpecError("must be a whole number >= 0", key="injection.max_injections")
-
-
-@dataclass(frozen=True)
-class IntegratorSettings:
-    """IDAS settings and stopping limits.
-
-    Attributes:
-        abstol, reltol: IDAS tolerances (> 0).
-        output_step: output (and event-check) interval [s], > 0.
-        max_time: stop without heel strike after this time [s], > output_step.
-        event_tol: time tolerance of heel-strike and knee event location [s].
-        impasse_tol: tolerance on the monitor at a located impasse (|m| - threshold).
-        lift_height: the foot counts as lifted once this far above its start height [m].
-        min_hip_height: stop ("collapse") when the hip drops below this height [m].
-        max_foot_height: stop ("swing leg flung up") when the swing foot rises above [m].
-        max_energy_input: stop when the injected energy exceeds this [J].
-    """
-
-    abstol: float = 1e-10
-    reltol: float = 1e-10
-    output_step: float = 0.002
-    max_time: float = 1.5
-    event_tol: float = 1e-10
-    impasse_tol: float = 1e-3
-    lift_height: float = 1e-4
-    min_hip_height: float = 0.4
-    max_foot_height: float = 0.3
-    max_energy_input: float = 200.0
-
-    def __post_init__(self) -> None:
-        for k in ("abstol", "reltol", "output_step", "event_tol", "impasse_tol"):
-            if not getattr(self, k) > 0:
-                raise SpecError("must be > 0", key=f"integrator.{k}")
-        if not self.max_time > self.output_step:
-            raise SpecError("must be > output_step", key="integrator.max_time")
-
 
 @contextlib.contextmanager
 def _sundials_quiet():
@@ -160,30 +75,6 @@ def _sundials_quiet():
             os.dup2(saved, 2)
             os.close(saved)
             os.close(devnull)
-
-
-def _hermite_root(g0: float, d0: float, g1: float, d1: float) -> float:
-    """The first root in [0, 1] of the cubic Hermite interpolant with values g0 < 0 <= g1
-    and slopes d0, d1 (per unit interval) at 0 and 1; the secant root if it has none."""
-    # p(s) = a s³ + b s² + d0 s + g0
-    a = 2 * (g0 - g1) + d0 + d1
-    b = 3 * (g1 - g0) - 2 * d0 - d1
-    roots = np.roots([a, b, d0, g0]) if abs(a) + abs(b) > 0 else np.roots([d0, g0])
-    real = sorted(r.real for r in roots if abs(r.imag) < 1e-12 and -1e-12 <= r.real <= 1 + 1e-12)
-    return float(real[0]) if real else g0 / (g0 - g1)
-
-
-class _PlainCall:
-    """An ordinary Function call with :class:`~gaitopt.core.codegen.BufferedCall`'s
-    interface (outputs flattened column by column), for the ``fast=False`` designer."""
-
-    def __init__(self, fn: ca.Function):
-        self.fn = fn
-
-    def __call__(self, *args):
-        full = list(args) + [ca.DM.zeros(self.fn.sparsity_in(i))
-                             for i in range(len(args), self.fn.n_in())]
-        return [np.array(r).ravel(order="F") for r in self.fn.call(full)]
 
 
 class GaitDesigner:
@@ -217,7 +108,7 @@ class GaitDesigner:
                                                model.joint_positions(q)[1, 2])], ["x"], ["e"])
         self._ddq_fn = ca.Function("gait_consistent_ddq", [x], [ca.solve(A, b)], ["x"], ["ddq"])
         # single-state calls through buffers (0.3 µs of call overhead instead of ~25 µs)
-        self._call = codegen.BufferedCall if fast else _PlainCall
+        self._call = codegen.BufferedCall if fast else codegen.PlainCall
         self._ddq = self._call(self._ddq_fn)
         self._events_one = self._call(self._events)
         self._monitor = self._call(self.gc.swing_monitor)       # (q, dq) -> [m]
@@ -333,46 +224,16 @@ class GaitDesigner:
         f = np.r_[x[5:], self._ddq(x)[0]]
         return (g(x + eps * f) - g(x - eps * f)) / (2 * eps)
 
-    def _newton_event(self, x, h_hi, g, g0, tol, g_tol, max_iter: int = 12) -> float | None:
+    def _newton_event(self, x, h_hi, g, g0, tol, g_tol) -> float | None:
         """The event by Hermite start and safeguarded Newton (see :meth:`_locate`), or None
         to fall back."""
-        r0 = self._rate(g, x)
-        try:
-            x1 = self._integrate(x, h_hi)
-        except StepFailed:                 # the interval ends past a singular point
-            x1 = None
-        if x1 is None:
-            t = -g0 / r0 if r0 > 0 else 0.5 * h_hi          # Newton from the start
-        else:
-            g1 = g(x1)
-            if not g1 >= 0:
-                return None
-            t = _hermite_root(g0, r0 * h_hi, g1, self._rate(g, x1) * h_hi) * h_hi
-        lo, hi = 0.0, h_hi
-        for _ in range(max_iter):
-            if not lo < t < hi:
-                t = 0.5 * (lo + hi)               # Newton left the bracket: bisect
+        def state_at(t: float):
             try:
-                xt = self._integrate(x, t)
+                return self._integrate(x, t)
             except StepFailed:
-                hi, t = t, 0.5 * (lo + t)
-                continue
-            gt = g(xt)
-            if gt >= 0:
-                hi = t
-            else:
-                lo = t
-            if hi - lo <= tol:
-                return hi
-            step = -gt / self._rate(g, xt)
-            if not np.isfinite(step):
                 return None
-            # converged in time; an impasse also needs |m| within its band of the threshold
-            if 0 <= gt <= max(g_tol, 0.0) and abs(step) <= 0.5 * tol:
-                return t
-            # aim just past the root, so that the next point closes the bracket from above
-            t = t + step + 0.25 * tol
-        return None
+        return newton_crossing(state_at, g, lambda xx: self._rate(g, xx), x, g0, h_hi, tol,
+                               g_tol)
 
     def _jump_for_energy(self, q: np.ndarray, dq: np.ndarray, energy: float,
                          sign: float) -> np.ndarray:

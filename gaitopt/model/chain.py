@@ -20,7 +20,6 @@ The five-link thesis chain gives the same absolute-angle matrices as ``BipedMode
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping

@@ -97,7 +97,7 @@ class KneeLockModel:
     def _phase(self, name: str, T: np.ndarray, lock_rows: list[np.ndarray]):
         """The reduced dynamics of one phase, its (θ, θ̇) and the locks' torques: from
         D θ̈ + h + G = Aᵀ λ with θ̈ = T z̈ (A: the flexion rows of the held knees)."""
-        c, n, m = self.chain, self.n, T.shape[1]
+        c, m = self.chain, T.shape[1]
         x = ca.SX.sym(f"x_{name}", 2 * m)
         z, dz = x[:m], x[m:]
         Td = ca.DM(T)
@@ -130,7 +130,7 @@ class KneeLockModel:
     def _heel_strike(self) -> ca.Function:
         """The chain's impact KKT system (eq. 2.46) restricted to locked legs, then the
         support exchange (legs swap, both rigid)."""
-        n, m, c = self.n, self.n - 2, self.chain
+        m, c = self.n - 2, self.chain
         xl = ca.MX.sym("x_l", 2 * m)
         Tl = ca.DM(self.T_locked)
         th, dth = ca.mtimes(Tl, xl[:m]), ca.mtimes(Tl, xl[m:])
