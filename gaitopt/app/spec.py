@@ -171,7 +171,7 @@ def _parse_injection(top: Table) -> tuple[InjectionPolicy, StartEnergySearch | N
     inj = top.sub("injection", ("policy", "start_energy", "monitor_threshold",
                                 "monitor_target", "energy", "max_injections",
                                 "lookahead_max_energy", "lookahead_count",
-                                "start_energy_low", "start_energy_high",
+                                "lookahead_max_shots", "start_energy_low", "start_energy_high",
                                 "start_energy_count"))
     search = None
     start_energy = 8.0
@@ -195,7 +195,8 @@ def _parse_injection(top: Table) -> tuple[InjectionPolicy, StartEnergySearch | N
         energy=inj.number("energy", 1.0),
         max_injections=inj.integer("max_injections", 200),
         lookahead_max_energy=inj.number("lookahead_max_energy", 20.0),
-        lookahead_count=inj.integer("lookahead_count", 12, minimum=2))
+        lookahead_count=inj.integer("lookahead_count", 12, minimum=2),
+        lookahead_max_shots=inj.integer("lookahead_max_shots", 600, minimum=1))
     return injection, search
 
 

@@ -13,10 +13,11 @@ The rules, at each impasse:
 1. **Shoot.** Every candidate below is a shot as described; nothing is estimated.
 2. **Finish.** Once the swing foot is ahead of the stance foot, shoot ``lookahead_count``
    energies geometrically spaced in [``lookahead_max_energy``/256,
-   ``lookahead_max_energy``], upwards, up to the first that completes.  If some complete the step acceptably — a heel strike ahead
-   of the stance foot with a physical impact (positive normal impulse, old stance foot
-   lifting off), the swing knee never bent backward, the swing foot never in the ground
-   behind the stance foot — take the least such ΔE, refined by bisection to
+   ``lookahead_max_energy``], upwards, up to the first that completes.  If one completes
+   the step acceptably — a heel strike ahead of the stance foot with a physical impact
+   (positive normal impulse, old stance foot lifting off), the swing knee never bent
+   backward, the swing foot never in the ground behind the stance foot — take the least
+   such ΔE, refined by bisection to
    ``REFINE_TOL``: the least input that ends the step with no further impasse.  (Behind
    the stance foot no shot of the four thesis cases ever reached an admissible heel
    strike, so none is tried there.)
@@ -34,6 +35,7 @@ The rules, at each impasse:
    restores |m| to ``monitor_target`` (the ``restore_monitor`` jump), with rule 2 at every
    impasse — found by bisection over the impasses of the chain, and continue so.
 
+The search gives up after ``lookahead_max_shots`` shots (the step then fails, saying so).
 This is a greedy search with backtracking, not an exhaustive one: it can miss a schedule
 with fewer injections, so the number of injections it finds is an upper bound on the
 least number.
@@ -72,12 +74,21 @@ class Shooter:
     def shoot(self, energy: float) -> StepRun:
         if energy not in self.shots:
             branch = self.run.branch(self.none)
-            branch.stats["shots"] += 1
+            _count_shot(branch)
             branch.apply_jump(self.run.d._jump_for_energy(self.q, self.dq, energy, self.sign),
                               "impasse")
             branch.advance_to_end()
             self.shots[energy] = branch
         return self.shots[energy]
+
+
+def _count_shot(branch: StepRun) -> None:
+    """Count a shot against the step's budget (``lookahead_max_shots``)."""
+    budget = branch.policy.lookahead_max_shots
+    if branch.stats["shots"] >= budget:
+        raise StepFailed(f"the look-ahead gave up after {budget} shots "
+                         "(injection.lookahead_max_shots)")
+    branch.stats["shots"] += 1
 
 
 def _finish(sh: Shooter) -> StepRun | None:
@@ -150,7 +161,7 @@ def _hug(run: StepRun) -> StepRun | None:
     except StepFailed:
         return None
     branch = run.branch(replace(p, policy="none"))
-    branch.stats["shots"] += 1
+    _count_shot(branch)
     branch.apply_jump(jump, "impasse")
     branch.advance_to_end()
     return branch if branch.status == "impasse" or acceptable(branch) else None

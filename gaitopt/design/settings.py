@@ -23,6 +23,9 @@ class InjectionPolicy:
         max_injections: stop after this many mid-step injections.
         lookahead_max_energy: ``fewest``: the largest single mid-step injection tried [J].
         lookahead_count: ``fewest``: energies shot per impasse (>= 2).
+        lookahead_max_shots: ``fewest``: the look-ahead gives up (the step fails, saying
+            so) after this many shots; a completing thesis case needs at most 270, a start
+            energy that cannot complete would otherwise search on for a thousand or more.
     """
 
     policy: str = "restore_monitor"
@@ -33,6 +36,7 @@ class InjectionPolicy:
     max_injections: int = 200
     lookahead_max_energy: float = 20.0
     lookahead_count: int = 12
+    lookahead_max_shots: int = 600
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
@@ -52,6 +56,8 @@ class InjectionPolicy:
                             key="injection.lookahead_max_energy")
         if not (isinstance(self.lookahead_count, int) and self.lookahead_count >= 2):
             raise SpecError("must be a whole number >= 2", key="injection.lookahead_count")
+        if not (isinstance(self.lookahead_max_shots, int) and self.lookahead_max_shots >= 1):
+            raise SpecError("must be a whole number >= 1", key="injection.lookahead_max_shots")
         if not (isinstance(self.max_injections, int) and self.max_injections >= 0):
             raise SpecError("must be a whole number >= 0", key="injection.max_injections")
 
