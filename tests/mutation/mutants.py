@@ -227,4 +227,11 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant("stairs_riser_ignored", "gaitopt/control/events.py",
            "if abs(gap) > 1e-6:", "if False:", ("tests/test_terrain.py",),
            "a foot that meets a stair's front taken for a heel strike"),
+    Mutant("lookahead_budget_ignored", "gaitopt/design/lookahead.py",
+           "if branch.stats[\"shots\"] >= budget:", "if False:", DESIGN,
+           "a look-ahead that searches on without limit"),
+    Mutant("newton_event_below_root", "gaitopt/core/rootfind.py",
+           "return t                 # the root lies less than tol/2 below",
+           "return t - tol", ("tests/test_rootfind.py",) + DESIGN,
+           "an event located before it happens"),
 )
