@@ -92,7 +92,9 @@ MUTANTS: tuple[Mutant, ...] = (
            'return run.status == "heel_strike" and run.heel is not None and run.heel.physical',
            'return run.status == "heel_strike" and run.heel is not None', DESIGN),
     Mutant("lookahead_finish_not_least", "gaitopt/design/lookahead.py",
-           "    i = done[0]\n    if i == 0:", "    i = done[-1]\n    if i == 0:", DESIGN),
+           "i = next((i for i, E in enumerate(grid) if acceptable(sh.shoot(float(E)))), None)",
+           "i = next((i for i, E in reversed(list(enumerate(grid))) "
+           "if acceptable(sh.shoot(float(E)))), None)", DESIGN),
     Mutant("start_search_ignores_knee", "gaitopt/design/start_energy.py",
            "if not gait.completed or gait.swing_knee_min < 0 or not gait.heel_strike.physical:",
            "if not gait.completed or not gait.heel_strike.physical:",
