@@ -49,7 +49,9 @@ from gaitopt.design.constraint_functions import (GaitConstraints, GaitDesign,
 from gaitopt.model.impact import impact_is_physical
 from gaitopt.model.biped import BipedModel
 from gaitopt.core.rootfind import first_crossing, newton_crossing
-from gaitopt.design.settings import POLICIES, InjectionPolicy, IntegratorSettings  # noqa: F401 (re-exported)
+# re-exported: the settings lived here before gaitopt.design.settings
+from gaitopt.design.settings import (POLICIES, InjectionPolicy,  # noqa: F401
+                                     IntegratorSettings)
 from gaitopt.design.step_run import StepFailed, StepRun
 
 log = logging.getLogger(__name__)
