@@ -85,14 +85,22 @@ def step_map(robot: ChainSpec, slope: float, step_height: float):
     return PassiveStepMap(model, step_height=step_height)
 
 
-def _phase_figure(t, th, dth, title: str) -> Figure:
+def _link_labels(robot: ChainSpec) -> list[str]:
+    """θ1.. named by link: the stance leg from the foot, the torso, the swing leg from the
+    hip."""
+    k = len(robot.leg)
+    return [f"θ{i + 1} " + ("stance " if i < k else "swing " if i >= robot.n - k else "")
+            + link.name for i, link in enumerate(robot.links)]
+
+
+def _phase_figure(t, th, dth, title: str, labels=None) -> Figure:
     fig = Figure(figsize=(6, 4.5))
     ax = fig.subplots()
     for i in range(th.shape[1]):
-        ax.plot(th[:, i], dth[:, i], label=f"θ{i + 1}")
+        ax.plot(th[:, i], dth[:, i], label=labels[i] if labels else f"θ{i + 1}")
     ax.set_xlabel("angle [rad]")
     ax.set_ylabel("rate [rad per time unit]")
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -107,7 +115,7 @@ def _stick_figure(model: ChainModel, th, title: str, frames: int = 10) -> Figure
         ax.plot(P[0], P[1], "-o", ms=2, color=str(0.7 - 0.6 * k / len(th)))
     ax.axhline(0, color="k", lw=0.8)
     ax.set_aspect("equal")
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.set_xlabel("along the slope")
     fig.tight_layout()
     return fig
@@ -166,8 +174,9 @@ def run_limit_cycle(prob: PassiveProblem, out: Path) -> dict:
                  **({"knee_locked": phase[0]} if phase else {}))
     title = (f"{prob.name}: T = {lc.step_period:.5f} {prob.time_unit}, slope {prob.slope:g} rad"
              + (f", stairs {prob.step_height:+g} m" if prob.step_height else ""))
-    io.save_figure(_phase_figure(t, th, dth, f"Limit cycle, {title}"), out / "phase.png")
-    io.save_figure(_stick_figure(model, th, f"One step, {title}"), out / "stick.png")
+    io.save_figure(_phase_figure(t, th, dth, f"Limit cycle\n{title}", _link_labels(prob.robot)),
+                   out / "phase.png")
+    io.save_figure(_stick_figure(model, th, f"One step\n{title}"), out / "stick.png")
     io.save_figure(plots.multipliers_figure(lc.multipliers, f"Floquet multipliers, {prob.name}"),
                    out / "multipliers.png")
     summary = {**lc.as_dict(), "fixed_point_check": check,
