@@ -166,3 +166,21 @@ def test_the_look_ahead_gives_up_after_its_shot_budget():
     assert gait.info["lookahead_shots"] == 20
     full = designer.design(np.array(spec.initial.q), None, spec.injection)
     assert full.status == "heel_strike" and 20 < full.info["lookahead_shots"] <= 600
+
+
+def test_ctrl_c_during_a_design_interrupts_it():
+    """CasADi runs Python's signal check inside IDAS's callbacks and turns the
+    KeyboardInterrupt into IDA_RES_FAIL, which the designer would take for a failed step;
+    it must stop instead, and give SIGINT back its handler."""
+    import os
+    import signal
+    import threading
+    spec, model, designer = _case(2)
+    before = signal.getsignal(signal.SIGINT)
+    timer = threading.Timer(0.1, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        for _ in range(20):                  # far longer than the timer: it fires inside
+            designer.design(np.array(spec.initial.q), None, spec.injection)
+    timer.join()
+    assert signal.getsignal(signal.SIGINT) is before

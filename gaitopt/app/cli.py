@@ -16,7 +16,7 @@ import numpy as np
 
 from gaitopt.app import analysis_commands as ac
 from gaitopt.app import commands as c
-from gaitopt.core.errors import SolverError, SpecError
+from gaitopt.core.errors import SolverError, SpecError, interrupted, interrupts_recorded
 from gaitopt.core.tables import allowing_large
 
 
@@ -149,15 +149,23 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     np.set_printoptions(precision=5, suppress=True)
     try:
-        with allowing_large(getattr(args, "allow_large", False)):
+        with allowing_large(getattr(args, "allow_large", False)), interrupts_recorded():
             return int(args.func(args) or 0)
     except SpecError as exc:
         print(f"gaitopt: error: {exc}", file=sys.stderr)
         return 2
     except SolverError as exc:
+        if interrupted(exc):
+            print("gaitopt: interrupted", file=sys.stderr)
+            return 130
         print(f"gaitopt: solver failed: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
+        print("gaitopt: interrupted", file=sys.stderr)
+        return 130
+    except RuntimeError as exc:
+        if not interrupted(exc):        # CasADi's form of a Ctrl-C inside a numerical call
+            raise
         print("gaitopt: interrupted", file=sys.stderr)
         return 130
     except OSError as exc:              # a full disk, a vanished folder: nothing was kept

@@ -42,6 +42,7 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
+from gaitopt.core.errors import interrupted, interrupts_recorded
 from gaitopt.core.gait import Gait, HeelStrike, Injection
 from gaitopt.core import codegen
 from gaitopt.design.constraint_functions import (GaitConstraints, GaitDesign,
@@ -170,6 +171,8 @@ class GaitDesigner:
         try:
             xf = self._grids[n](np.zeros(10), z0, np.r_[n * h, x, f0, self._design_values])[0]
         except RuntimeError as exc:
+            if interrupted(exc):
+                raise KeyboardInterrupt from None
             raise StepFailed(str(exc).strip().splitlines()[-1]) from None
         frac = np.arange(1, n + 1) / n
         return x[:, None] + n * h * f0[:, None] * frac[None, :] + xf.reshape(n, 10).T
@@ -286,14 +289,14 @@ class GaitDesigner:
     def design(self, q0, dq0=None, policy: InjectionPolicy | None = None) -> Gait:
         """Integrate one step from (q0, dq0) until heel strike or a stop; never raises for
         a step that cannot be completed (the Gait's status and reason say why)."""
-        with _sundials_quiet():
+        with _sundials_quiet(), interrupts_recorded():
             return self._design(q0, dq0, policy)
 
     def replay(self, q0, dq0, injections: Sequence[Injection]) -> Gait:
         """Integrate one step from (q0, dq0) with the given injections (each velocity jump
         applied at its time; no impasse is located, no policy chooses) until heel strike or
         a stop: a designed step's schedule run again, or one from elsewhere."""
-        with _sundials_quiet():
+        with _sundials_quiet(), interrupts_recorded():
             return self._design(q0, dq0, InjectionPolicy(policy="none", monitor_threshold=1e-3,
                                                          monitor_target=2e-3),
                                 schedule=sorted(injections, key=lambda i: i.t))

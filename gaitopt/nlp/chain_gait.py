@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from gaitopt.core.errors import SolverError
+from gaitopt.core.errors import SolverError, interrupted, interrupts_recorded
 from gaitopt.model.chain import ChainModel, joint_map
 
 
@@ -153,8 +153,11 @@ def solve_chain_gait(model: ChainModel, spec: ChainGaitSpec,
                 {"print_level": 5 if verbose else 0, "sb": "yes", "max_iter": 3000,
                  "tol": 1e-9})
     try:
-        val = opti.solve().value
-    except RuntimeError:
+        with interrupts_recorded():
+            val = opti.solve().value
+    except RuntimeError as exc:
+        if interrupted(exc):
+            raise KeyboardInterrupt from None
         g = np.array(opti.debug.value(opti.g)).ravel()
         lb, ub = (np.array(opti.debug.value(b)).ravel() for b in (opti.lbg, opti.ubg))
         worst = float(np.max(np.maximum(lb - g, 0) + np.maximum(g - ub, 0), initial=0.0))

@@ -236,4 +236,8 @@ MUTANTS: tuple[Mutant, ...] = (
            "return t                 # the root lies less than tol/2 below",
            "return t - tol", ("tests/test_rootfind.py",) + DESIGN,
            "an event located before it happens"),
+    Mutant("design_swallows_ctrl_c", "gaitopt/design/dae.py",
+           "            if interrupted(exc):\n                raise KeyboardInterrupt from None",
+           "            if False:\n                raise KeyboardInterrupt from None", DESIGN,
+           "Ctrl-C during IDAS taken for a failed step"),
 )
