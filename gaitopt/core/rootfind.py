@@ -72,7 +72,9 @@ def newton_crossing(state_at, g, rate, x0, g0: float, h_hi: float, tol: float,
         g1 = g(x1)
         if not g1 >= 0:
             return None
-        t = hermite_root(g0, r0 * h_hi, g1, rate(x1) * h_hi) * h_hi
+        # aimed a quarter tolerance past the interpolant's root, so that an accurate start
+        # closes from above at once
+        t = hermite_root(g0, r0 * h_hi, g1, rate(x1) * h_hi) * h_hi + 0.25 * tol
     lo, hi = 0.0, h_hi
     for _ in range(max_iter):
         if not lo < t < hi:

@@ -57,6 +57,8 @@ from gaitopt.design.step_run import StepFailed, StepRun
 
 log = logging.getLogger(__name__)
 
+SUB_OUTPUTS = 8     # event checks per output interval (fast implementation)
+
 @contextlib.contextmanager
 def _sundials_quiet():
     """Silence standard error while IDAS runs: SUNDIALS prints every (expected) failure
@@ -90,7 +92,11 @@ class GaitDesigner:
         kept for the benchmark and the tests that show both give the same gait."""
         self.model = model
         self.fast = fast
-        self.max_run = 16 if fast else 1
+        self.max_run = 32 if fast else 1
+        # event checks between the outputs: each IDAS run reports SUB_OUTPUTS states per
+        # output interval (IDAS interpolates them from its own polynomial, nearly free),
+        # so an event is found on an interval 1/8 as long and located in one or two runs
+        self.sub = SUB_OUTPUTS if fast else 1
         self.gait_design = design
         self.settings = settings or IntegratorSettings()
         self.gc = GaitConstraints(model, design)
@@ -102,6 +108,7 @@ class GaitDesigner:
         # so y(0) = 0 and y'(0) = 0 are consistent by construction.
         self._dae, self._design_values = self._compiled_dae(model, design, fast)
         self._grids: dict[int, ca.Function] = {}
+        self._event_maps: dict[int, codegen.BufferedCall] = {}
         x = ca.SX.sym("x", 10)
         q, dq = x[:5], x[5:]
         A, b = self.gc.linear_system(q, dq)
@@ -159,7 +166,7 @@ class GaitDesigner:
                                     "show_eval_warnings": False})
 
     def _integrate_outputs(self, x: np.ndarray, h: float, n: int) -> np.ndarray:
-        """The states after 1..n output intervals of length h, by one IDAS run (columns).
+        """The states after 1..n intervals of length h, by one IDAS run (columns).
         IDAS is not restarted at the outputs, which is what makes a step fast: a restart
         costs the order and step-size ramp-up of BDF (about 10x for 2 ms intervals)."""
         if n not in self._grids:
@@ -198,11 +205,22 @@ class GaitDesigner:
             raise hit
         return hit.copy()
 
+    def _seed(self, x: np.ndarray, h: float, x_end: np.ndarray) -> None:
+        """Tell the memo of :meth:`_integrate` that the run of length h from x ends at x_end
+        (a state a longer run has already passed through)."""
+        if self._memo is not None:
+            self._memo[(x.tobytes(), float(h))] = x_end.copy()
+
     def _event_values(self, x: np.ndarray) -> np.ndarray:
         """x_e, y_e, q4, m, hip height (one state, or a row per column of states)."""
         if x.ndim == 1:
             return self._events_one(x)[0]
-        return np.array(self._events(x)).T
+        n = x.shape[1]
+        if self._memo is None:
+            return np.array(self._events(x)).T
+        if n not in self._event_maps:                  # a buffered map per width
+            self._event_maps[n] = self._call(self._events.map(n))
+        return self._event_maps[n](x.ravel(order="F"))[0].reshape(n, 5)
 
     def _locate(self, x: np.ndarray, h_hi: float, g, g_tol: float = 0.0) -> float:
         """Smallest h in (0, h_hi] with g(state(h)) >= 0, given g(state(0)) < 0; an IDAS
@@ -223,6 +241,51 @@ class GaitDesigner:
         g0 = g(x)
         h = self._newton_event(x, h_hi, g, g0, tol, g_tol)
         return h if h is not None else first_crossing(g_at, h_hi, g0, tol, g_tol)
+
+    def _hermite_state(self, xa: np.ndarray, xb: np.ndarray, fa: np.ndarray, fb: np.ndarray,
+                       h: float, tau: float) -> np.ndarray:
+        """The state at tau in [0, h] on the cubic Hermite interpolant between two states of
+        one IDAS run h apart, with their rates fa, fb from the DAE."""
+        u = tau / h
+        h00, h10 = (1 + 2 * u) * (1 - u) ** 2, u * (1 - u) ** 2
+        h01, h11 = u * u * (3 - 2 * u), u * u * (u - 1)
+        return h00 * xa + h10 * h * fa + h01 * xb + h11 * h * fb
+
+    def _locate_between(self, xa: np.ndarray, xb: np.ndarray, h: float,
+                        g) -> tuple[float, np.ndarray]:
+        """The first crossing of g (g(xa) < 0 <= g(xb)) between two states of one IDAS run
+        h apart (an eighth of an output step or less), and the state there, with one IDAS
+        run.  The root of g on the cubic Hermite interpolant of the two states (rates from
+        the DAE) is within about 1e-8 s of the true one; one IDAS run from xa gives the
+        state there, and Newton steps in time along the solution's Taylor expansion
+        x + δ f + δ² f'/2 (|δ| ~ 1e-8 s: the expansion's error is ~1e-24 times the third
+        time derivative) move it onto the root, within ``event_tol`` on its far side (g >= 0).  None
+        when IDAS fails: the caller locates by runs alone."""
+        from scipy.optimize import brentq
+        tol = self.settings.event_tol
+        fa, fb = (self._flow(x) for x in (xa, xb))
+        if not g(xa) < 0:
+            return 0.0, xa.copy()
+        t = brentq(lambda tau: g(self._hermite_state(xa, xb, fa, fb, h, tau)), 0.0, h,
+                   xtol=tol, rtol=4 * np.finfo(float).eps)
+        try:
+            x = self._integrate(xa, t)
+        except StepFailed:
+            return None
+        f, eps = self._flow(x), 1e-7
+        df = (self._flow(x + eps * f) - self._flow(x - eps * f)) / (2 * eps)
+        delta = 0.0
+        for _ in range(4):
+            xd = x + delta * f + 0.5 * delta * delta * df
+            gd = g(xd)
+            if gd >= 0 and abs(gd / self._rate(g, xd)) <= 0.5 * tol:
+                return t + delta, xd
+            delta += -gd / self._rate(g, xd) + 0.25 * tol
+        return None
+
+    def _flow(self, x: np.ndarray) -> np.ndarray:
+        """dx/dt = (dq, ddq) of the DAE at a state."""
+        return np.r_[x[5:], self._ddq(x)[0]]
 
     def _rate(self, g, x: np.ndarray, eps: float = 1e-7) -> float:
         """dg/dt at the state x along the DAE's solution (central difference along ẋ)."""

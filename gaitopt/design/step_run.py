@@ -37,10 +37,13 @@ class StepRun:
         self.heel: HeelStrike | None = None
         self.foot_start = designer._event_values(self.x)[:2]
         self.foot0 = self.foot_start[1]
+        # the foot has lifted once it is this high: above its start and above the ground
+        # (a foot that starts below the ground has not lifted until it is out of it)
+        self.lift_level = max(self.foot0, 0.0) + self.s.lift_height
         self.lifted = False
         self.n_impasse = 0
         self.m_last = designer._event_values(self.x)[3]
-        self.run_length = 1
+        self.run_length, self.partial_length = 1, self.s.output_step
 
     def record(self, t: float, x: np.ndarray) -> None:
         self.t, self.x = t, x
@@ -68,6 +71,11 @@ class StepRun:
             monitor_after=float(d._monitor(q, x[5:])[0][0])))
         self.record(self.t, x)
         self.m_last, self.run_length = self.injections[-1].monitor_after, 1
+        if d.sub > 1:          # plan the first run from the rate of m right after the jump
+            m = abs(self.m_last)
+            dm = d._rate(lambda xx: abs(float(d._event_values(xx)[3])), x)
+            self.set_run(m, -2 * m * dm)
+            self.run_length = min(self.run_length, 2)    # m can fall faster than it starts
 
     def branch(self, policy) -> "StepRun":
         """A copy of this run from where it stands, to be advanced with ``policy`` (the
@@ -114,12 +122,11 @@ class StepRun:
         """Several output intervals (up to the designer's ``max_run``) by one IDAS run;
         True when the step has ended.
 
-        The event checks are those of :meth:`advance_one`, made on every output; an interval
-        with an event is handed to :meth:`event` from the output before it.  The run length
-        (a power of two) is half the predicted number of intervals before
-        |m| reaches the impasse threshold, from the trend of the last two outputs, because
-        a run that goes past an impasse fails, and a failed IDAS run is costly (about 10 ms
-        of convergence failures); a run that fails anyway is redone interval by interval."""
+        The event checks are those of :meth:`after_interval`, made on every output and, with
+        the designer's ``sub`` > 1, on ``sub`` states between outputs (:meth:`scan`).  The
+        run length is planned from the trend of |m| (:meth:`plan_run`), because a run that
+        goes past an impasse fails, and a failed IDAS run is costly (about 5-10 ms of
+        convergence failures); a run that fails anyway is redone interval by interval."""
         s = self.s
         h = s.output_step
         horizon = s.max_time
@@ -134,6 +141,11 @@ class StepRun:
         left = int((horizon - self.t) / h + 1e-9)
         n = min(self.run_length, self.d.max_run, left)
         n = 1 << (n.bit_length() - 1) if n >= 1 else 0
+        if self.d.sub > 1:
+            if n >= 1:
+                return self.scan(n, h)
+            if left >= 1 and self.partial_length < h:
+                return self.scan(1, self.partial_length, partial=True)
         if n <= 1:
             return self.advance_one()
         try:
@@ -150,13 +162,100 @@ class StepRun:
                 return False       # the state jumped: the rest of this run is stale
         return False
 
-    def plan_run(self, m_prev: float, m_now: float) -> None:
-        """Set the next run length from |m| at the last two outputs (see :meth:`advance`)."""
-        thr = self.policy.monitor_threshold
+    def scan(self, n: int, h: float, partial: bool = False) -> bool:
+        """n output intervals of length h by one IDAS run that also reports ``sub`` states
+        inside each; an event found between two of them is located on that short interval
+        (its end state already known).  ``partial``: one interval shorter than the output
+        step, planned to reach just past the impasse threshold.  True when the step ended."""
+        d, k = self.d, self.d.sub
+        hs = h / k
+        try:
+            xs = d._integrate_outputs(self.x, hs, n * k)
+        except StepFailed:
+            if n > 1:                          # a shorter run, from the same point
+                self.run_length = n // 2
+                return False
+            self.run_length, self.partial_length = 1, self.s.output_step
+            return self.advance_one()
+        es = d._event_values(xs)
+        first = self.first_candidate(es, k)
+        t0 = self.t
+        for i in range(k - 1, (n * k if first is None else first), k):   # outputs before it
+            jumps = len(self.injections)
+            if self.after_interval(xs[:, i], es[i], False, h if not partial else hs * k,
+                                   plan=False):
+                return True
+            if len(self.injections) != jumps:
+                return False
+        if first is not None:
+            if first > 0:                  # the short interval's start (not a sample)
+                self.t, self.x = t0 + first * hs, xs[:, first - 1]
+            return self.event(self.candidates(es[first], False), hs, xs[:, first])
+        self.plan_run(abs(es[-2][3]), abs(es[-1][3]), hs)
+        self.run_length = min(self.run_length, 2 * n, self.ground_cap(es[-2][1], es[-1][1], hs))
+        return False
+
+    def ground_cap(self, y_prev: float, y_now: float, dt: float) -> int:
+        """Output intervals to twice the predicted touchdown of a descending swing foot
+        (heights y ``dt`` apart): a run far past the heel strike may fail, losing it."""
+        if not (self.lifted and y_now < y_prev and y_now > 0):
+            return self.d.max_run
+        return int(2 * y_now * dt / (y_prev - y_now) / self.s.output_step) + 1
+
+    def first_candidate(self, es: np.ndarray, k: int) -> int | None:
+        """The index of the first row of event values es (states k per output interval)
+        with a candidate event (:meth:`candidates`, vectorised), or None."""
+        s, thr = self.s, self.policy.monitor_threshold
+        y = es[:, 1]
+        up = y > self.lift_level
+        main = np.zeros(len(y), bool)
+        main[k - 1::k] = up[k - 1::k]
+        # lifted is updated at the outputs: it holds from the state after a lifted output
+        lifted = self.lifted | np.r_[False, np.logical_or.accumulate(main)[:-1]]
+        hit = ((np.abs(es[:, 3]) < thr) | (es[:, 2] < 0)
+               | ((y <= 0) & (lifted | (y < self.foot0 - s.lift_height))))
+        idx = np.flatnonzero(hit)
+        return int(idx[0]) if idx.size else None
+
+    def candidates(self, e1, failed: bool) -> list[str]:
+        """The events an interval ending at event values e1 may contain (see
+        :meth:`after_interval`)."""
+        s, thr = self.s, self.policy.monitor_threshold
+        out = []
+        if failed or abs(e1[3]) < thr:
+            out.append("impasse")
+        if not failed and e1[2] < 0:
+            out.append("knee")
+        if not failed and e1[1] <= 0 and (self.lifted or e1[1] < self.foot0 - s.lift_height):
+            out.append("ground")
+        return out
+
+    def plan_run(self, m_prev: float, m_now: float, dt: float | None = None) -> None:
+        """Set the next run length from |m| at the last two outputs (see :meth:`advance`),
+        ``dt`` apart (None: one output interval, the run length half the linear prediction
+        of the intervals before |m| reaches the threshold).  With ``dt``, m² is extrapolated
+        linearly (near an impasse, a fold of the DAE, m² falls linearly in time; further
+        away the extrapolation errs on the short side), and the run is planned to end half
+        way between the threshold crossing and m = 0: it contains the crossing, which the
+        checks between outputs locate, and stops short of the failure."""
+        thr, h = self.policy.monitor_threshold, self.s.output_step
         if m_now >= m_prev:
-            self.run_length = self.d.max_run
-        else:
+            self.run_length, self.partial_length = self.d.max_run, h
+            return
+        if dt is None:
             self.run_length = int(0.5 * (m_now - thr) / (m_prev - m_now))
+            return
+        self.set_run(m_now, (m_prev ** 2 - m_now ** 2) / dt)
+
+    def set_run(self, m: float, rate: float) -> None:
+        """The run length of :meth:`plan_run` from |m| now and rate = -d(m²)/dt."""
+        thr, h = self.policy.monitor_threshold, self.s.output_step
+        if not rate > 0:
+            self.run_length, self.partial_length = self.d.max_run, h
+            return
+        t_end = (m * m - 0.95 * thr * thr) / rate
+        self.run_length = int(t_end / h) if t_end < 1e3 * h else self.d.max_run
+        self.partial_length = min(max(t_end, 1e-3 * h), h)
 
     def advance_one(self, h: float | None = None) -> bool:
         """One output interval (or ``h``); True when the step has ended."""
@@ -169,21 +268,16 @@ class StepRun:
             x1, e1, failed = None, None, True
         return self.after_interval(x1, e1, failed, h)
 
-    def after_interval(self, x1, e1, failed: bool, h: float) -> bool:
+    def after_interval(self, x1, e1, failed: bool, h: float, plan: bool = True) -> bool:
         """Check one output interval that ends at x1 (event values e1): an event is located
         and handled from the interval's start; otherwise x1 is recorded and the stops are
         checked.  True when the step has ended."""
-        s, thr = self.s, self.policy.monitor_threshold
-        candidates = []
-        if failed or abs(e1[3]) < thr:
-            candidates.append("impasse")
-        if not failed and e1[2] < 0:
-            candidates.append("knee")
-        if not failed and e1[1] <= 0 and (self.lifted or e1[1] < self.foot0 - s.lift_height):
-            candidates.append("ground")
+        s = self.s
+        candidates = self.candidates(e1, failed)
         if candidates:
             return self.event(candidates, h)
-        self.plan_run(abs(self.m_last), abs(e1[3]))
+        if plan:
+            self.plan_run(abs(self.m_last), abs(e1[3]))
         self.m_last = e1[3]
         self.record(self.t + h, x1)
         if e1[4] < s.min_hip_height:
@@ -193,22 +287,35 @@ class StepRun:
             return self.stop("foot_too_high", (
                 f"swing foot rose above {s.max_foot_height} m at t = {self.t:.4f} s: the "
                 "injections fling the swing leg up instead of carrying it over"))
-        self.lifted = self.lifted or e1[1] > self.foot0 + s.lift_height
+        self.lifted = self.lifted or e1[1] > self.lift_level
         return False
 
-    def event(self, candidates: list[str], h: float) -> bool:
-        """Locate the earliest candidate event on this interval and handle it."""
+    def event(self, candidates: list[str], h: float, x_end: np.ndarray | None = None) -> bool:
+        """Locate the earliest candidate event on this interval and handle it; with
+        ``x_end`` (the interval's end state from the same IDAS run) on the interpolant
+        between the two states, else by IDAS runs."""
         d, s, thr = self.d, self.s, self.policy.monitor_threshold
         funcs = {"impasse": lambda xx: thr - abs(d._event_values(xx)[3]),
                  "knee": lambda xx: -d._event_values(xx)[2],
                  "ground": lambda xx: -d._event_values(xx)[1]}
         tols = {"impasse": s.impasse_tol * thr}
-        h_ev, kind = sorted((d._locate(self.x, h, funcs[c], tols.get(c, 0.0)), c)
-                            for c in candidates)[0]
-        try:
-            x_ev = d._integrate(self.x, h_ev)
-        except StepFailed as exc:
-            return self.stop("integrator_failure", f"IDAS failed at t = {self.t:.6f} s: {exc}")
+        found = None
+        if x_end is not None:
+            found = [(d._locate_between(self.x, x_end, h, funcs[c]), c) for c in candidates]
+            found = None if any(r is None for r, _ in found) else min(
+                ((r[0], c, r[1]) for r, c in found), key=lambda v: v[0])
+        if found is not None:
+            h_ev, kind, x_ev = found
+        else:
+            if x_end is not None:
+                d._seed(self.x, h, x_end)
+            h_ev, kind = sorted((d._locate(self.x, h, funcs[c], tols.get(c, 0.0)), c)
+                                for c in candidates)[0]
+            try:
+                x_ev = d._integrate(self.x, h_ev)
+            except StepFailed as exc:
+                return self.stop("integrator_failure",
+                                 f"IDAS failed at t = {self.t:.6f} s: {exc}")
         e_ev = d._event_values(x_ev)
         if kind == "impasse" and abs(e_ev[3]) > 2 * thr:
             return self.stop("integrator_failure",
