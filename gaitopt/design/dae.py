@@ -108,6 +108,7 @@ class GaitDesigner:
         # so y(0) = 0 and y'(0) = 0 are consistent by construction.
         self._dae, self._design_values = self._compiled_dae(model, design, fast)
         self._grids: dict[int, ca.Function] = {}
+        self._zeros = np.zeros(10)
         self._event_maps: dict[int, codegen.BufferedCall] = {}
         x = ca.SX.sym("x", 10)
         q, dq = x[:5], x[5:]
@@ -174,9 +175,10 @@ class GaitDesigner:
         z0 = self._ddq(x)[0]
         if not np.all(np.isfinite(z0)):
             raise StepFailed("singular algebraic system")
-        f0 = np.r_[x[5:], z0]
+        f0 = np.concatenate((x[5:], z0))
         try:
-            xf = self._grids[n](np.zeros(10), z0, np.r_[n * h, x, f0, self._design_values])[0]
+            xf = self._grids[n](self._zeros, z0,
+                                np.concatenate(((n * h,), x, f0, self._design_values)))[0]
         except RuntimeError as exc:
             if interrupted(exc):
                 raise KeyboardInterrupt from None
@@ -285,11 +287,11 @@ class GaitDesigner:
 
     def _flow(self, x: np.ndarray) -> np.ndarray:
         """dx/dt = (dq, ddq) of the DAE at a state."""
-        return np.r_[x[5:], self._ddq(x)[0]]
+        return np.concatenate((x[5:], self._ddq(x)[0]))
 
     def _rate(self, g, x: np.ndarray, eps: float = 1e-7) -> float:
         """dg/dt at the state x along the DAE's solution (central difference along ẋ)."""
-        f = np.r_[x[5:], self._ddq(x)[0]]
+        f = self._flow(x)
         return (g(x + eps * f) - g(x - eps * f)) / (2 * eps)
 
     def _newton_event(self, x, h_hi, g, g0, tol, g_tol) -> float | None:

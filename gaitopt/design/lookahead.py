@@ -13,7 +13,9 @@ The rules, at each impasse:
 1. **Shoot.** Every candidate below is a shot as described; nothing is estimated.
 2. **Finish.** Once the swing foot is ahead of the stance foot, shoot ``lookahead_count``
    energies geometrically spaced in [``lookahead_max_energy``/256,
-   ``lookahead_max_energy``], upwards, up to the first that completes.  If one completes
+   ``lookahead_max_energy``], upwards, up to the first that completes (or the first that
+   flings the swing foot above ``max_foot_height``: a larger injection flings it higher;
+   in the thesis cases no grid ever completed above such a shot).  If one completes
    the step acceptably — a heel strike ahead of the stance foot with a physical impact
    (positive normal impulse, old stance foot lifting off), the swing knee never bent
    backward, the swing foot never in the ground behind the stance foot — take the least
@@ -77,9 +79,19 @@ class Shooter:
             _count_shot(branch)
             branch.apply_jump(self.run.d._jump_for_energy(self.q, self.dq, energy, self.sign),
                               "impasse")
+            near = self._nearest_arc(energy)
+            if near is not None:           # plan the first run from a shot of similar energy
+                branch.run_time = max(branch.run_time, 0.8 * near)
             branch.advance_to_end()
             self.shots[energy] = branch
         return self.shots[energy]
+
+    def _nearest_arc(self, energy: float) -> float | None:
+        """How long the shot of the nearest energy (within a factor 1.5) ran to its impasse."""
+        arcs = [(abs(math.log(E / energy)), b.t - self.run.t) for E, b in self.shots.items()
+                if b.status == "impasse" and E > 0]
+        near = min(arcs, default=None)
+        return near[1] if near is not None and near[0] < math.log(1.5) else None
 
 
 def _count_shot(branch: StepRun) -> None:
@@ -97,8 +109,16 @@ def _finish(sh: Shooter) -> StepRun | None:
     if sh.foot[0] <= 0:
         return None
     grid = p.lookahead_max_energy * np.geomspace(1 / 256, 1.0, p.lookahead_count)
-    # the least acceptable grid energy: the grid is shot upwards and stops at the first
-    i = next((i for i, E in enumerate(grid) if acceptable(sh.shoot(float(E)))), None)
+    # the least acceptable grid energy: the grid is shot upwards and stops at the first,
+    # or at the first that flings the swing foot up (more energy flings it higher)
+    i = None
+    for k, E in enumerate(grid):
+        shot = sh.shoot(float(E))
+        if acceptable(shot):
+            i = k
+            break
+        if shot.status == "foot_too_high":
+            return None
     if i is None:
         return None
     if i == 0:

@@ -12,6 +12,7 @@ a swing foot flung up ends the step.
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 
@@ -43,7 +44,8 @@ class StepRun:
         self.lifted = False
         self.n_impasse = 0
         self.m_last = designer._event_values(self.x)[3]
-        self.run_length, self.partial_length = 1, self.s.output_step
+        self.run_length = 1                        # output intervals (fast=False)
+        self.run_time = self.s.output_step         # seconds (fast)
 
     def record(self, t: float, x: np.ndarray) -> None:
         self.t, self.x = t, x
@@ -75,7 +77,8 @@ class StepRun:
             m = abs(self.m_last)
             dm = d._rate(lambda xx: abs(float(d._event_values(xx)[3])), x)
             self.set_run(m, -2 * m * dm)
-            self.run_length = min(self.run_length, 2)    # m can fall faster than it starts
+            # m can fall faster than it starts
+            self.run_time = min(self.run_time, 2 * self.s.output_step)
 
     def branch(self, policy) -> "StepRun":
         """A copy of this run from where it stands, to be advanced with ``policy`` (the
@@ -138,14 +141,11 @@ class StepRun:
             horizon = min(horizon, self.schedule[0].t)
             if horizon - self.t < h:
                 return self.advance_one(horizon - self.t)
+        if self.d.sub > 1:
+            return self.scan(min(self.run_time, self.d.max_run * h, horizon - self.t))
         left = int((horizon - self.t) / h + 1e-9)
         n = min(self.run_length, self.d.max_run, left)
         n = 1 << (n.bit_length() - 1) if n >= 1 else 0
-        if self.d.sub > 1:
-            if n >= 1:
-                return self.scan(n, h)
-            if left >= 1 and self.partial_length < h:
-                return self.scan(1, self.partial_length, partial=True)
         if n <= 1:
             return self.advance_one()
         try:
@@ -162,45 +162,45 @@ class StepRun:
                 return False       # the state jumped: the rest of this run is stale
         return False
 
-    def scan(self, n: int, h: float, partial: bool = False) -> bool:
-        """n output intervals of length h by one IDAS run that also reports ``sub`` states
-        inside each; an event found between two of them is located on that short interval
-        (its end state already known).  ``partial``: one interval shorter than the output
-        step, planned to reach just past the impasse threshold.  True when the step ended."""
+    def scan(self, length: float) -> bool:
+        """A run of ``length`` seconds by one IDAS run, with outputs at most an output step
+        apart and ``sub`` states inside each interval; an event found between two of them
+        is located on that short interval (its end state already known).  The length is
+        planned (:meth:`plan_run`) to end just past the impasse threshold or at most
+        ``max_run`` output steps on.  True when the step has ended."""
         d, k = self.d, self.d.sub
-        hs = h / k
+        n = max(1, math.ceil(length / self.s.output_step - 1e-9))
+        hm = length / n                         # the output interval of this run
+        hs = hm / k
         try:
             xs = d._integrate_outputs(self.x, hs, n * k)
         except StepFailed:
-            if n > 1:                          # a shorter run, from the same point
-                self.run_length = n // 2
+            if length > 0.01 * self.s.output_step:  # a shorter run, from the same point
+                self.run_time = 0.5 * length
                 return False
-            self.run_length, self.partial_length = 1, self.s.output_step
+            self.run_length = 1
             return self.advance_one()
         es = d._event_values(xs)
         first = self.first_candidate(es, k)
         t0 = self.t
         for i in range(k - 1, (n * k if first is None else first), k):   # outputs before it
-            jumps = len(self.injections)
-            if self.after_interval(xs[:, i], es[i], False, h if not partial else hs * k,
-                                   plan=False):
+            if self.after_interval(xs[:, i], es[i], False, hm, plan=False):
                 return True
-            if len(self.injections) != jumps:
-                return False
         if first is not None:
             if first > 0:                  # the short interval's start (not a sample)
                 self.t, self.x = t0 + first * hs, xs[:, first - 1]
             return self.event(self.candidates(es[first], False), hs, xs[:, first])
         self.plan_run(abs(es[-2][3]), abs(es[-1][3]), hs)
-        self.run_length = min(self.run_length, 2 * n, self.ground_cap(es[-2][1], es[-1][1], hs))
+        self.run_time = min(self.run_time, 2 * length,
+                            self.ground_cap(es[-2][1], es[-1][1], hs))
         return False
 
-    def ground_cap(self, y_prev: float, y_now: float, dt: float) -> int:
-        """Output intervals to twice the predicted touchdown of a descending swing foot
-        (heights y ``dt`` apart): a run far past the heel strike may fail, losing it."""
+    def ground_cap(self, y_prev: float, y_now: float, dt: float) -> float:
+        """Twice the predicted time to touchdown of a descending swing foot (heights y
+        ``dt`` apart), plus an output step: a run far past the heel strike may fail."""
         if not (self.lifted and y_now < y_prev and y_now > 0):
-            return self.d.max_run
-        return int(2 * y_now * dt / (y_prev - y_now) / self.s.output_step) + 1
+            return math.inf
+        return 2 * y_now * dt / (y_prev - y_now) + self.s.output_step
 
     def first_candidate(self, es: np.ndarray, k: int) -> int | None:
         """The index of the first row of event values es (states k per output interval)
@@ -231,31 +231,28 @@ class StepRun:
         return out
 
     def plan_run(self, m_prev: float, m_now: float, dt: float | None = None) -> None:
-        """Set the next run length from |m| at the last two outputs (see :meth:`advance`),
-        ``dt`` apart (None: one output interval, the run length half the linear prediction
-        of the intervals before |m| reaches the threshold).  With ``dt``, m² is extrapolated
-        linearly (near an impasse, a fold of the DAE, m² falls linearly in time; further
-        away the extrapolation errs on the short side), and the run is planned to end half
-        way between the threshold crossing and m = 0: it contains the crossing, which the
-        checks between outputs locate, and stops short of the failure."""
-        thr, h = self.policy.monitor_threshold, self.s.output_step
-        if m_now >= m_prev:
-            self.run_length, self.partial_length = self.d.max_run, h
-            return
+        """Plan the next run from |m| at the last two outputs.  ``dt`` None (fast=False):
+        they are an output interval apart, and the run is half the linear prediction of the
+        intervals before |m| reaches the threshold (``run_length``).  With ``dt`` (the states
+        between outputs of the fast implementation), see :meth:`set_run`."""
+        thr = self.policy.monitor_threshold
         if dt is None:
-            self.run_length = int(0.5 * (m_now - thr) / (m_prev - m_now))
+            self.run_length = (self.d.max_run if m_now >= m_prev
+                               else int(0.5 * (m_now - thr) / (m_prev - m_now)))
             return
         self.set_run(m_now, (m_prev ** 2 - m_now ** 2) / dt)
 
     def set_run(self, m: float, rate: float) -> None:
-        """The run length of :meth:`plan_run` from |m| now and rate = -d(m²)/dt."""
+        """``run_time`` from |m| now and rate = -d(m²)/dt: m² is extrapolated linearly (near
+        an impasse, a fold of the DAE, m² falls linearly in time; further away the
+        extrapolation errs on the short side) to just past the threshold crossing, which the
+        checks between outputs then locate, well short of m = 0, where IDAS fails."""
         thr, h = self.policy.monitor_threshold, self.s.output_step
         if not rate > 0:
-            self.run_length, self.partial_length = self.d.max_run, h
+            self.run_time = self.d.max_run * h
             return
-        t_end = (m * m - 0.95 * thr * thr) / rate
-        self.run_length = int(t_end / h) if t_end < 1e3 * h else self.d.max_run
-        self.partial_length = min(max(t_end, 1e-3 * h), h)
+        self.run_time = min(max((m * m - 0.95 * thr * thr) / rate, 1e-3 * h),
+                            self.d.max_run * h)
 
     def advance_one(self, h: float | None = None) -> bool:
         """One output interval (or ``h``); True when the step has ended."""
