@@ -140,14 +140,22 @@ def _descend(sh: Shooter, start: float) -> tuple[StepRun, float] | None:
     x_land = -float(sh.run.foot_start[0])
     e_min, e_max = p.lookahead_max_energy / 256, p.lookahead_max_energy
 
-    def below(energy: float) -> bool:
+    def margin(energy: float) -> float | None:
+        """How far below the line the arc of this energy ends (>= 0: admissible); None
+        when it does not end at an impasse ahead of the foot's position now."""
         b = sh.shoot(energy)
         if b.status != "impasse":
-            return False
+            return None
         x, y = (float(v) for v in d._event_values(b.x)[:2])
         if x <= x_now:
-            return False
-        return x >= x_land or y <= y_now * (x_land - x) / max(x_land - x_now, 1e-9)
+            return None
+        if x >= x_land:
+            return 1.0
+        return y_now * (x_land - x) / max(x_land - x_now, 1e-9) - y
+
+    def below(energy: float) -> bool:
+        m = margin(energy)
+        return m is not None and m >= 0
 
     E = min(max(start, e_min), e_max)
     if below(E):
@@ -162,13 +170,35 @@ def _descend(sh: Shooter, start: float) -> tuple[StepRun, float] | None:
             lo, hi = lo / BRACKET_FACTOR, lo
         if lo < e_min:
             return None
-    for _ in range(BOUNDARY_ITERATIONS):
-        mid = math.sqrt(lo * hi)
-        if below(mid):
-            lo = mid
-        else:
-            hi = mid
+    lo = _boundary(margin, lo, hi)
     return sh.shoot(lo), lo
+
+
+def _boundary(margin, lo: float, hi: float) -> float:
+    """The largest admissible energy, to the relative width of ``BOUNDARY_ITERATIONS``
+    bisections of a ``BRACKET_FACTOR`` bracket: lo admissible (margin >= 0), hi not.
+    Where both ends have a margin (both arcs end at impasses ahead), Illinois false
+    position on the margin; otherwise bisection in log energy."""
+    width = BRACKET_FACTOR ** (0.5 ** BOUNDARY_ITERATIONS)
+    m_lo, m_hi, side = margin(lo), margin(hi), 0
+    while hi / lo > width:
+        if m_hi is None or m_lo is None or not m_lo > m_hi:
+            E = math.sqrt(lo * hi)
+        else:
+            E = lo + (hi - lo) * m_lo / (m_lo - m_hi)
+            E = min(max(E, lo * width ** 0.5), hi / width ** 0.5)   # stay inside
+        m = margin(E)
+        if m is not None and m >= 0:
+            lo, m_lo = E, m
+            if side == 1 and m_hi is not None:
+                m_hi *= 0.5                 # the same end kept twice: Illinois
+            side = 1
+        else:
+            hi, m_hi = E, m
+            if side == -1 and m_lo is not None:
+                m_lo *= 0.5
+            side = -1
+    return lo
 
 
 def _hug(run: StepRun) -> StepRun | None:
