@@ -45,8 +45,8 @@ import numpy as np
 from gaitopt.core.errors import interrupted, interrupts_recorded
 from gaitopt.core.gait import Gait, HeelStrike, Injection
 from gaitopt.core import codegen
-from gaitopt.design.constraint_functions import (GaitConstraints, GaitDesign,
-                                                 constraint_expressions)
+from gaitopt.design.compiled import design_functions
+from gaitopt.design.constraint_functions import GaitConstraints, GaitDesign
 from gaitopt.model.impact import impact_is_physical
 from gaitopt.model.biped import BipedModel
 from gaitopt.core.rootfind import first_crossing, newton_crossing
@@ -100,60 +100,31 @@ class GaitDesigner:
         self.gait_design = design
         self.settings = settings or IntegratorSettings()
         self.gc = GaitConstraints(model, design)
-        # IDAS runs over up to 16 output intervals and is restarted after every event and
-        # injection (and, near an impasse, at every output interval).  To start
-        # each run from an exactly consistent point without IDACalcIC (whose line search
+        # IDAS runs over up to max_run output intervals and is restarted after every event
+        # and injection.  To start each run from an exactly consistent point without IDACalcIC (whose line search
         # fails on near-singular but consistent states), integrate the deviation
         #     x(s) = x0 + s h f0 + y(s),   s in [0, 1],   f0 = (dq0, ddq0),
         # so y(0) = 0 and y'(0) = 0 are consistent by construction.
-        self._dae, self._design_values = self._compiled_dae(model, design, fast)
+        fns = design_functions(self.gc, compile=fast)
+        self._dae, self._design_values = fns.dae, fns.values
         self._grids: dict[int, ca.Function] = {}
         self._zeros = np.zeros(10)
+        self._events = fns.events
         self._event_maps: dict[int, codegen.BufferedCall] = {}
-        x = ca.SX.sym("x", 10)
-        q, dq = x[:5], x[5:]
-        A, b = self.gc.linear_system(q, dq)
-        self._events = ca.Function("gait_events", [x],
-                                   [ca.vertcat(model.swing_foot(q), q[4],
-                                               self.gc.swing_monitor(q, dq),
-                                               model.joint_positions(q)[1, 2])], ["x"], ["e"])
-        self._ddq_fn = ca.Function("gait_consistent_ddq", [x], [ca.solve(A, b)], ["x"], ["ddq"])
+        self._ddq_fn = fns.ddq
         # single-state calls through buffers (0.3 µs of call overhead instead of ~25 µs)
         self._call = codegen.BufferedCall if fast else codegen.PlainCall
-        self._ddq = self._call(self._ddq_fn)
-        self._events_one = self._call(self._events)
-        self._monitor = self._call(self.gc.swing_monitor)       # (q, dq) -> [m]
-        self._energy = self._call(model.energy)                 # (q, dq) -> [V]
-        self._direction = self._call(self.gc.injection_direction)   # q -> [δ]
-        self._mass = self._call(model.mass_matrix)              # q -> [D, by columns]
+        self._ddq_call = self._call(fns.ddq)
+        self._events_one = self._call(fns.events)
+        self._monitor = self._call(fns.monitor)       # (q, dq) -> [m]
+        self._energy = self._call(fns.energy)         # (q, dq) -> [V]
+        self._direction = self._call(fns.direction)   # q -> [δ]
+        self._mass = self._call(fns.mass)             # q -> [D, by columns]
         self._memo: dict | None = {} if fast else None
 
-    @staticmethod
-    def _compiled_dae(model: BipedModel, design: GaitDesign,
-                      compile: bool = True) -> tuple[ca.Function, np.ndarray]:
-        """The DAE of the deviation y(s) (see above) as one Function, compiled to C (with its
-        Jacobian, which IDAS loads as ``jac_gait_dae``) and cached.  The targets and gains
-        (Vp, σ, α, β, λ) are parameters, so one library serves every design of a robot;
-        without a compiler the in-process Function is used (about 1.7x slower)."""
-        y, z = ca.SX.sym("y", 10), ca.SX.sym("z", 5)
-        s, h = ca.SX.sym("s"), ca.SX.sym("h")
-        x0, f0 = ca.SX.sym("x0", 10), ca.SX.sym("f0", 10)
-        g = ca.SX.sym("design", 5)                       # Vp, sigma, alpha, beta, lambda
-        q, dq, ddq = ca.SX.sym("q", 5), ca.SX.sym("dq", 5), ca.SX.sym("ddq", 5)
-        residual = ca.Function("r", [q, dq, ddq, g], [constraint_expressions(
-            model, q, dq, ddq, g[0], g[1], g[2], g[3], g[4], design.approach)[-1]])
-        x = x0 + s * h * f0 + y
-        r = residual(x[:5], x[5:], z, g)
-        empty = ca.SX(0, 1)
-        fn = ca.Function(f"gait_dae_{design.approach}", [s, y, z, ca.vertcat(h, x0, f0, g),
-                                                         ca.SX.sym("u", 0)],
-                         [h * (ca.vertcat(x[5:], z) - f0), r, empty, empty],
-                         ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
-        values = np.array([design.speed, design.knee_bias, design.alpha, design.beta, design.lam])
-        if not compile or codegen.find_compiler() is None:
-            return fn, values
-        compiled = codegen.compile_functions([fn, fn.jacobian()], "gait_dae", flags=("-O1",))
-        return compiled[fn.name()], values
+    def _ddq(self, x: np.ndarray) -> list[np.ndarray]:
+        """[the consistent ddq at the state x] (the linear stabilised rows solved)."""
+        return self._ddq_call(x, self._design_values)
 
     # ------------------------------------------------------------ primitives
     def _integrator(self, n: int) -> ca.Function:
@@ -395,7 +366,7 @@ class GaitDesigner:
     def _assemble(self, t, xs, injections, heel, status, reason) -> Gait:
         m = self.model
         Q, DQ = xs[:, :5], xs[:, 5:]
-        DDQ = np.array(self._ddq_fn(xs.T)).T
+        DDQ = np.array(self._ddq_fn(xs.T, self._design_values)).T
         K = np.array(m.kinetic_energy(Q.T, DQ.T)).ravel()
         # at rest (before the start injection) the DAE defines no ddq: use the right limit
         for k in range(len(t) - 2, -1, -1):

@@ -3,8 +3,10 @@ start-energy search (thesis §5.2's trial and error, automated)."""
 from __future__ import annotations
 
 import logging
+import multiprocessing
+import os
 from dataclasses import replace
-from typing import Any, Callable, Protocol
+from typing import Any, Callable, Iterable, Protocol
 
 import numpy as np
 
@@ -36,17 +38,55 @@ def _score(gait: Gait, relabel: np.ndarray) -> float:
 
 
 REPEATABILITY_TIE = 1e-3    # rad: repeatability errors this close count as equal
+MAX_WORKERS = 2             # processes of the start-energy scan (the machines have 2 cores)
+
+
+def default_workers() -> int:
+    """Processes for the start-energy scan: up to ``MAX_WORKERS``, one per core, and only
+    where processes can be forked (a forked worker inherits the built model and the loaded
+    compiled DAE, so it starts in milliseconds; elsewhere the scan runs in this process)."""
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    return max(1, min(MAX_WORKERS, os.cpu_count() or 1))
+
+
+_SCAN: tuple | None = None      # (designer, q0, dq0, injection) of the scan, for the workers
+
+
+def _design_at(E0: float) -> Gait:
+    designer, q0, dq0, injection = _SCAN
+    return designer.design(q0, dq0, replace(injection, start_energy=E0))
+
+
+def _design_all(designer, q0, dq0, injection, energies: list[float],
+                workers: int) -> Iterable[tuple[float, Gait]]:
+    """The designs at ``energies``, in order, on ``workers`` forked processes (or here)."""
+    global _SCAN
+    if workers <= 1 or len(energies) <= 1:
+        for E0 in energies:
+            yield E0, designer.design(q0, dq0, replace(injection, start_energy=E0))
+        return
+    _SCAN = (designer, q0, dq0, injection)
+    try:
+        with multiprocessing.get_context("fork").Pool(min(workers, len(energies))) as pool:
+            yield from zip(energies, pool.imap(_design_at, energies))
+    finally:
+        _SCAN = None
 
 
 def design_gait(spec: DesignProblem, model: BipedModel | None = None,
-                progress: Callable[[str], None] | None = None) -> Gait:
+                progress: Callable[[str], None] | None = None,
+                workers: int | None = None) -> Gait:
     """Design one step for a ``design`` problem.
 
     With ``injection.start_energy = "auto"`` the start energy is scanned over
-    ``[start_energy_low, start_energy_high]`` and the acceptable step (heel strike,
-    physical impact, no knee hyperextension) with the smallest repeatability error is
-    kept (among those within ``REPEATABILITY_TIE`` of the best, the one with the least
-    total input); its ``info["start_energy_scan"]`` lists every candidate.
+    ``[start_energy_low, start_energy_high]`` (the grid on ``workers`` processes, by default
+    :func:`default_workers`), then refined by bounded Brent between the neighbours of the
+    best grid point; the acceptable step (heel strike, physical impact, no knee
+    hyperextension) with the smallest repeatability error is kept (among those within
+    ``REPEATABILITY_TIE`` of the best, the one with the least total input); its
+    ``info["start_energy_scan"]`` lists every candidate.  The workers change only the
+    time: every design is the same as in one process.
     """
     model = model or BipedModel(spec.params)
     designer = GaitDesigner(model, spec.design, spec.integrator)
@@ -57,23 +97,28 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
     scan: list[dict] = []
     cache: dict[float, tuple[float, Gait]] = {}
 
+    def record(E0: float, gait: Gait) -> None:
+        cache[E0] = (_score(gait, model.R), gait)
+        scan.append({"start_energy": E0, "status": gait.status,
+                     "repeatability_error": gait.repeatability_error(model.R),
+                     "step_period": gait.step_period,
+                     "energy_input": sum(i.dV for i in gait.injections),
+                     "mid_step_injections": sum(1 for i in gait.injections
+                                                if i.kind == "impasse")})
+        if progress:
+            progress(f"start energy {E0:7.3f} J: {gait.status}, repeatability "
+                     f"{scan[-1]['repeatability_error']:.3f} rad")
+
     def evaluate(E0: float) -> float:
         E0 = float(E0)
         if E0 not in cache:
-            gait = designer.design(q0, dq0, replace(spec.injection, start_energy=E0))
-            cache[E0] = (_score(gait, model.R), gait)
-            scan.append({"start_energy": E0, "status": gait.status,
-                         "repeatability_error": gait.repeatability_error(model.R),
-                         "step_period": gait.step_period,
-                         "energy_input": sum(i.dV for i in gait.injections),
-                         "mid_step_injections": sum(1 for i in gait.injections
-                                                    if i.kind == "impasse")})
-            if progress:
-                progress(f"start energy {E0:7.3f} J: {gait.status}, repeatability "
-                         f"{scan[-1]['repeatability_error']:.3f} rad")
+            record(E0, designer.design(q0, dq0, replace(spec.injection, start_energy=E0)))
         return cache[E0][0]
 
     grid = np.linspace(s.low, s.high, s.count)
+    for E0, gait in _design_all(designer, q0, dq0, spec.injection, [float(E) for E in grid],
+                                default_workers() if workers is None else workers):
+        record(E0, gait)
     scores = [evaluate(E0) for E0 in grid]
     i_best = int(np.argmin(scores))
     if np.isfinite(scores[i_best]):
