@@ -9,13 +9,21 @@ import numpy as np
 
 def first_crossing(g: Callable[[float], float | None], h_hi: float, g_lo: float,
                    tol: float, g_tol: float = 0.0, max_iter: int = 200) -> float:
-    """Smallest h in (0, h_hi] with g(h) >= 0, given g(0) = ``g_lo`` < 0.
+    """Smallest h in (0, h_hi] with g(h) >= 0, given g(0) = ``g_lo`` < 0 (the upper end of
+    :func:`crossing_bracket` from 0)."""
+    return crossing_bracket(g, 0.0, h_hi, g_lo, tol, g_tol, max_iter)[1]
+
+
+def crossing_bracket(g: Callable[[float], float | None], lo: float, hi: float, g_lo: float,
+                     tol: float, g_tol: float = 0.0,
+                     max_iter: int = 200) -> tuple[float, float]:
+    """A bracket (lo, hi) of the first crossing of g upwards in (lo, hi], given g(lo) =
+    ``g_lo`` < 0: g(lo) < 0 <= g(hi) (or g(hi) cannot be evaluated).
 
     Illinois false position; ``g(h)`` may return None where it cannot be evaluated (an
     integrator that fails beyond an impasse), which counts as "past the crossing" and is
     bisected.  Stops when the bracket is shorter than ``tol`` or when 0 <= g <= ``g_tol``.
     """
-    lo, hi = 0.0, h_hi
     g_hi = g(hi)
     side = 0
     for _ in range(max_iter):
@@ -42,7 +50,7 @@ def first_crossing(g: Callable[[float], float | None], h_hi: float, g_lo: float,
             if side == -1 and g_hi is not None:
                 g_hi *= 0.5
             side = -1
-    return hi
+    return lo, hi
 
 
 def hermite_root(g0: float, d0: float, g1: float, d1: float) -> float:

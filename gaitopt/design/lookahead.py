@@ -49,6 +49,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from gaitopt.core.rootfind import crossing_bracket
 from gaitopt.design.step_run import StepFailed, StepRun
 
 REFINE_TOL = 0.01           # relative bracket width of the bisection (rule 2)
@@ -177,28 +178,14 @@ def _descend(sh: Shooter, start: float) -> tuple[StepRun, float] | None:
 def _boundary(margin, lo: float, hi: float) -> float:
     """The largest admissible energy, to the relative width of ``BOUNDARY_ITERATIONS``
     bisections of a ``BRACKET_FACTOR`` bracket: lo admissible (margin >= 0), hi not.
-    Where both ends have a margin (both arcs end at impasses ahead), Illinois false
-    position on the margin; otherwise bisection in log energy."""
-    width = BRACKET_FACTOR ** (0.5 ** BOUNDARY_ITERATIONS)
-    m_lo, m_hi, side = margin(lo), margin(hi), 0
-    while hi / lo > width:
-        if m_hi is None or m_lo is None or not m_lo > m_hi:
-            E = math.sqrt(lo * hi)
-        else:
-            E = lo + (hi - lo) * m_lo / (m_lo - m_hi)
-            E = min(max(E, lo * width ** 0.5), hi / width ** 0.5)   # stay inside
+    Illinois false position on the margin where both ends have one (both arcs end at
+    impasses ahead), bisection otherwise (:func:`crossing_bracket`)."""
+    def g(E: float) -> float | None:       # >= 0 (or None): not admissible
         m = margin(E)
-        if m is not None and m >= 0:
-            lo, m_lo = E, m
-            if side == 1 and m_hi is not None:
-                m_hi *= 0.5                 # the same end kept twice: Illinois
-            side = 1
-        else:
-            hi, m_hi = E, m
-            if side == -1 and m_lo is not None:
-                m_lo *= 0.5
-            side = -1
-    return lo
+        return None if m is None else -m if m < 0 else min(-m, -1e-300)
+
+    width = BRACKET_FACTOR ** (0.5 ** BOUNDARY_ITERATIONS) - 1
+    return crossing_bracket(g, lo, hi, g(lo), width * lo)[0]
 
 
 def _hug(run: StepRun) -> StepRun | None:
