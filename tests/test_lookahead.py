@@ -157,7 +157,7 @@ def test_replay_of_a_schedule_follows_the_design(fast_case):
 
 
 def test_the_look_ahead_gives_up_after_its_shot_budget():
-    """A budget smaller than the step needs (case 4 needs 73 shots) ends the step as
+    """A budget smaller than the step needs (case 4 needs 64 shots) ends the step as
     injection_failed, naming the key; the shots counted never exceed it."""
     spec, model, designer = _case(4)
     tight = replace(spec.injection, lookahead_max_shots=20)
@@ -165,7 +165,8 @@ def test_the_look_ahead_gives_up_after_its_shot_budget():
     assert gait.status == "injection_failed" and "lookahead_max_shots" in gait.reason
     assert gait.info["lookahead_shots"] == 20
     full = designer.design(np.array(spec.initial.q), None, spec.injection)
-    assert full.status == "heel_strike" and 20 < full.info["lookahead_shots"] <= 600
+    assert (full.status == "heel_strike"
+            and 20 < full.info["lookahead_shots"] <= spec.injection.lookahead_max_shots)
 
 
 def test_ctrl_c_during_a_design_interrupts_it():

@@ -196,7 +196,7 @@ def _parse_injection(top: Table) -> tuple[InjectionPolicy, StartEnergySearch | N
         max_injections=inj.integer("max_injections", 200),
         lookahead_max_energy=inj.number("lookahead_max_energy", 20.0),
         lookahead_count=inj.integer("lookahead_count", 12, minimum=2),
-        lookahead_max_shots=inj.integer("lookahead_max_shots", 600, minimum=1))
+        lookahead_max_shots=inj.integer("lookahead_max_shots", 300, minimum=1))
     return injection, search
 
 

@@ -24,8 +24,9 @@ class InjectionPolicy:
         lookahead_max_energy: ``fewest``: the largest single mid-step injection tried [J].
         lookahead_count: ``fewest``: energies shot per impasse (>= 2).
         lookahead_max_shots: ``fewest``: the look-ahead gives up (the step fails, saying
-            so) after this many shots; a completing thesis case needs at most 270, a start
-            energy that cannot complete would otherwise search on for a thousand or more.
+            so) after this many shots; of the designs the four thesis start-energy searches
+            try, those that complete need at most 238, a start energy that cannot complete
+            would otherwise search on for a thousand or more.
     """
 
     policy: str = "restore_monitor"
@@ -36,7 +37,7 @@ class InjectionPolicy:
     max_injections: int = 200
     lookahead_max_energy: float = 20.0
     lookahead_count: int = 12
-    lookahead_max_shots: int = 600
+    lookahead_max_shots: int = 300
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:

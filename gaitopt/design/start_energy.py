@@ -38,6 +38,7 @@ def _score(gait: Gait, relabel: np.ndarray) -> float:
 
 
 REPEATABILITY_TIE = 1e-3    # rad: repeatability errors this close count as equal
+START_ENERGY_TOL = 1e-3     # the refinement's tolerance, relative to the scanned range
 MAX_WORKERS = 2             # processes of the start-energy scan (the machines have 2 cores)
 
 
@@ -127,7 +128,7 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
         from scipy.optimize import minimize_scalar
         lo, hi = grid[max(i_best - 1, 0)], grid[min(i_best + 1, len(grid) - 1)]
         minimize_scalar(lambda E: min(evaluate(E), 1e3), bounds=(lo, hi), method="bounded",
-                        options={"xatol": 1e-3 * (s.high - s.low), "maxiter": 12})
+                        options={"xatol": START_ENERGY_TOL * (s.high - s.low), "maxiter": 12})
     # the goal: repeatability of the positions first, then the least total input among
     # designs within REPEATABILITY_TIE rad of the best
     best_score = min(sc for sc, _ in cache.values())
