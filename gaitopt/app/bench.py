@@ -169,18 +169,25 @@ def _bench_design(row: _Rows, model, P) -> None:
         _median_time(lambda: fast.design(q0, None, old), 5), "s",
         _median_time(lambda: before.design(q0, None, old), 3), "before the compiled DAE")
     row("one designed step, fewest look-ahead (case 4)",
-        _median_time(lambda: fast.design(q0, None, spec4.injection), 3), "s")
+        _median_time(lambda: fast.design(q0, None, spec4.injection), 5), "s",
+        _median_time(lambda: before.design(q0, None, spec4.injection), 1),
+        "before the compiled DAE")
     spec2 = load_problem(P / "thesis-case2.toml")
+    q2 = np.array(spec2.initial.q)
     fast2 = GaitDesigner(model, spec2.design, spec2.integrator)
+    before2 = GaitDesigner(model, spec2.design, spec2.integrator, fast=False)
     row("one designed step, fewest look-ahead (case 2)",
-        _median_time(lambda: fast2.design(np.array(spec2.initial.q), None, spec2.injection), 3),
-        "s")
+        _median_time(lambda: fast2.design(q2, None, spec2.injection), 5), "s",
+        _median_time(lambda: before2.design(q2, None, spec2.injection), 1),
+        "before the compiled DAE")
     row(f"a step with given injections (replay, case 4, {len(gait.injections)} injections)",
         _median_time(lambda: fast.replay(q0, None, gait.injections), 5) * 1e3, "ms",
         _median_time(lambda: before.replay(q0, None, gait.injections), 3) * 1e3, "before the compiled DAE")
     auto = replace(spec4, start_search=_start_search(spec4))
-    row("start-energy search, fewest (case 4, 13-point scan + Brent)",
-        _median_time(lambda: design_gait(auto, model), 1), "s")
+    from gaitopt.design.start_energy import default_workers
+    row(f"start-energy search, fewest (case 4, 13-point scan on {default_workers()} "
+        "processes + Brent)", _median_time(lambda: design_gait(auto, model), 1), "s",
+        _median_time(lambda: design_gait(auto, model, workers=1), 1), "in one process")
 
 
 def _start_search(spec):
