@@ -105,6 +105,25 @@ def test_fast_case_walks_like_the_thesis(fast_case):
     assert gait.repeatability_error(model.R) < 0.02
 
 
+def test_the_last_injection_is_the_least_that_finishes_the_step(fast_case):
+    """Rule 2 at case 4's last impasse: shot again from the state before the jump, the
+    design's energy ends the step in an acceptable heel strike with no further impasse,
+    and an energy 2 REFINE_TOL smaller does not (the bisection keeps the least to
+    REFINE_TOL)."""
+    from gaitopt.design.step_run import StepRun
+    spec, model, designer, gait = fast_case
+    last = gait.injections[-1]
+    k = np.nonzero(gait.t == last.t)[0][0]
+    run = StepRun(designer, gait.q[k], gait.dq[k], spec.injection)
+    run.lifted = True                        # mid-step: the swing foot is in the air
+    shooter = lookahead.Shooter(run)
+    done = shooter.shoot(last.dV)
+    assert lookahead.acceptable(done)
+    assert last.t + done.t == pytest.approx(gait.step_period, abs=1e-6)   # its own clock
+    less = shooter.shoot(last.dV * (1 - 2 * lookahead.REFINE_TOL))
+    assert not lookahead.acceptable(less)
+
+
 def test_look_ahead_never_accepts_an_inadmissible_heel_strike(monkeypatch):
     """With every impact declared non-physical, no branch is acceptable: the step must end
     without a heel strike, saying why."""

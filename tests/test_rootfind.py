@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from gaitopt.core.rootfind import first_crossing, hermite_root, newton_crossing
+from gaitopt.core.rootfind import crossing_bracket, first_crossing, hermite_root, newton_crossing
 
 
 def test_hermite_root_is_exact_for_a_cubic():
@@ -62,3 +62,21 @@ def test_newton_crossing_stops_inside_a_monitor_band():
 def test_newton_crossing_declines_when_the_interval_has_no_crossing():
     state, g, rate = _problem(1.5)                           # root beyond the interval
     assert newton_crossing(state, g, rate, state(0.0), g(state(0.0)), 1.0, 1e-10) is None
+
+
+@pytest.mark.parametrize("root", [1.013, 1.5, 1.987])
+def test_crossing_bracket_closes_on_the_root_from_both_sides(root):
+    """The bracket rule 3 uses (lo admissible, hi not): both ends end within the tolerance
+    of the root, wherever it lies, and g keeps its signs at the ends."""
+    g = lambda E: math.sin(3.0 * (E - root))
+    lo, hi = crossing_bracket(g, 1.0, 2.0, g(1.0), 1e-6)
+    assert g(lo) < 0 <= g(hi) and hi - lo <= 1e-6
+    assert lo <= root <= hi
+
+
+def test_crossing_bracket_bisects_where_g_cannot_be_evaluated():
+    """None (no arc ending at an impasse ahead, for rule 3) counts as past the crossing."""
+    root = 1.3
+    g = lambda E: None if E > 1.6 else math.sin(3.0 * (E - root))
+    lo, hi = crossing_bracket(g, 1.0, 2.0, g(1.0), 1e-8)
+    assert lo <= root <= hi and hi - lo <= 1e-8

@@ -22,7 +22,8 @@ def crossing_bracket(g: Callable[[float], float | None], lo: float, hi: float, g
 
     Illinois false position; ``g(h)`` may return None where it cannot be evaluated (an
     integrator that fails beyond an impasse), which counts as "past the crossing" and is
-    bisected.  Stops when the bracket is shorter than ``tol`` or when 0 <= g <= ``g_tol``.
+    bisected.  Stops when the bracket is shorter than ``tol`` or when 0 <= g <= ``g_tol``
+    (``g_tol`` > 0).
     """
     g_hi = g(hi)
     side = 0
@@ -40,7 +41,7 @@ def crossing_bracket(g: Callable[[float], float | None], lo: float, hi: float, g
             continue
         if g_mid >= 0:
             hi, g_hi = mid, g_mid
-            if g_mid <= g_tol:
+            if g_tol > 0 and g_mid <= g_tol:
                 break
             if side == 1:
                 g_lo *= 0.5          # the same end kept twice: Illinois correction

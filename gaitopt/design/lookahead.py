@@ -122,9 +122,15 @@ def _finish(sh: Shooter) -> StepRun | None:
             return None
     if i is None:
         return None
-    if i == 0:
-        return sh.shoot(float(grid[0]))
-    lo, hi = float(grid[i - 1]), float(grid[i])
+    hi = float(grid[i])
+    if i > 0:
+        lo = float(grid[i - 1])
+    else:                    # the least grid energy completes: look below it, by fourths
+        lo = hi / 4
+        while acceptable(sh.shoot(lo)):
+            hi, lo = lo, lo / 4
+            if hi < 1e-6 * float(grid[0]):
+                return sh.shoot(hi)
     while hi - lo > REFINE_TOL * hi:
         mid = math.sqrt(lo * hi)
         if acceptable(sh.shoot(mid)):

@@ -1,0 +1,112 @@
+"""Events found between the outputs of one IDAS run (the fast design) and the start-energy
+scan on forked processes.
+
+Tolerances: the located impasse against the same crossing located by Newton's method on
+IDAS runs at rtol = atol = 1e-13 (the reference): time 2e-9 s, state 1e-6 (measured:
+2.3e-10 s and 4e-8; the IDAS runs themselves are good to rtol = 1e-10 over the step, so
+the states differ at the 1e-8 level); the fast and the previous implementation: the same
+shots, injection times to 1e-7 s and energies to 1e-6 (relative), the last one excepted
+where the previous implementation misses an impasse between its outputs.
+"""
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gaitopt.app.spec import load_problem
+from gaitopt.design.dae import GaitDesigner
+from gaitopt.design.start_energy import default_workers, design_gait
+from gaitopt.model.biped import BipedModel
+
+PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+
+
+@pytest.fixture(scope="module")
+def case4():
+    spec = load_problem(PROBLEMS / "thesis-case4.toml")
+    model = BipedModel(spec.params)
+    designer = GaitDesigner(model, spec.design, spec.integrator)
+    gait = designer.design(np.array(spec.initial.q), None, spec.injection)
+    return spec, model, designer, gait
+
+
+def _before_impasse(gait, k: int) -> tuple[np.ndarray, float]:
+    """The last sample at least 2 ms before the k-th injection (at an impasse), and the
+    time from it to the injection."""
+    t = gait.injections[k].t
+    i = int(np.nonzero(gait.t <= t - 0.002)[0][-1])
+    return np.r_[gait.q[i], gait.dq[i]], t - gait.t[i]
+
+
+@pytest.mark.parametrize("k", [1, 5, 10])
+def test_an_impasse_between_outputs_is_located_as_well_as_by_runs(case4, k):
+    """A run with 8 states per output interval from 2 ms or more before the k-th impasse to
+    just past it (further on, IDAS would fail at m = 0); the first state past |m| =
+    threshold and the one before it; the crossing located between them
+    (Hermite root, one IDAS run, Newton steps in time) against Newton's method on IDAS
+    runs at a 1000 times tighter tolerance, from the same state."""
+    spec, model, d, gait = case4
+    thr = spec.injection.monitor_threshold
+    d.stop_monitor = thr
+    x0, to_impasse = _before_impasse(gait, k)
+    hs = spec.integrator.output_step / d.sub
+    xs = d._integrate_outputs(x0, hs, int(to_impasse / hs) + 1)
+    m = np.abs(d._event_values(xs)[:, 3])
+    j = int(np.nonzero(m < thr)[0][0])
+    assert j > 0
+    xa, xb = xs[:, j - 1], xs[:, j]
+    g = lambda xx: thr - abs(d._event_values(xx)[3])       # noqa: E731
+    t, x = d._locate_between(xa, xb, hs, g)
+    assert 0 < t < hs and 0 <= g(x) <= 1e-6 * thr          # on the far side, at the root
+    tight = GaitDesigner(model, spec.design, replace(spec.integrator, abstol=1e-13,
+                                                     reltol=1e-13))
+    t_ref = tight._locate(xa, hs, g, 0.0)
+    x_ref = tight._integrate(xa, t_ref)
+    assert abs(t - t_ref) <= 2e-9
+    assert np.abs(x - x_ref).max() <= 1e-6
+
+
+def test_fast_and_before_choose_the_same_fewest_design(case4):
+    """The look-ahead on the events between outputs (fast) and on the implementation before
+    the compiled DAE (IDAS restarted at every output, events checked at the outputs only,
+    located by runs): the same shots and the same injections, up to the last.  The last
+    (rule 2's least finishing energy) may differ, and then only because the previous
+    implementation's final arc dips below the impasse threshold between two of its 2 ms
+    outputs, unseen (case 4: |m| = 0.099991 at 1.5 ms, so 1.078 mJ instead of 1.156)."""
+    spec, model, d, gait = case4
+    before = GaitDesigner(model, spec.design, spec.integrator, fast=False).design(
+        np.array(spec.initial.q), None, spec.injection)
+    assert gait.status == before.status == "heel_strike"
+    assert gait.info["lookahead_shots"] == before.info["lookahead_shots"]
+    assert [i.kind for i in gait.injections] == [i.kind for i in before.injections]
+    np.testing.assert_allclose([i.t for i in gait.injections],
+                               [i.t for i in before.injections], atol=1e-7)
+    np.testing.assert_allclose([i.dV for i in gait.injections[:-1]],
+                               [i.dV for i in before.injections[:-1]], rtol=1e-6)
+    last, last_before = gait.injections[-1].dV, before.injections[-1].dV
+    if abs(last - last_before) > 1e-6 * last:
+        assert last > last_before
+        k = np.nonzero(before.t == before.injections[-1].t)[0][-1]
+        thr = spec.injection.monitor_threshold
+        d.stop_monitor = thr
+        hs = spec.integrator.output_step / 32
+        xs = d._integrate_outputs(np.r_[before.q[k], before.dq[k]], hs, 32 * 3)
+        assert np.abs(d._event_values(xs)[:, 3]).min() < thr      # the dip it missed
+    else:
+        assert gait.step_period == pytest.approx(before.step_period, abs=1e-7)
+
+
+@pytest.mark.skipif(default_workers() < 2, reason="needs two cores and fork")
+def test_the_scan_on_two_processes_designs_what_one_process_designs():
+    """A short start-energy search of case 4 (three grid points and Brent) on two forked
+    processes and in this one: the same candidates, with the same outcomes."""
+    spec = load_problem(PROBLEMS / "thesis-case4.toml",
+                        ["injection.start_energy=auto", "injection.start_energy_low=8.0",
+                         "injection.start_energy_high=9.0", "injection.start_energy_count=3"])
+    model = BipedModel(spec.params)
+    two = design_gait(spec, model, workers=2)
+    one = design_gait(spec, model, workers=1)
+    assert two.info["start_energy_scan"] == one.info["start_energy_scan"]
+    assert two.info["start_energy"] == one.info["start_energy"]
+    np.testing.assert_array_equal(two.q, one.q)
