@@ -121,6 +121,11 @@ class GaitDesigner:
         self._direction = self._call(fns.direction)   # q -> [δ]
         self._mass = self._call(fns.mass)             # q -> [D, by columns]
         self._memo: dict | None = {} if fast else None
+        if fast:        # the runs' sizes (a power of two of output intervals, sub states each)
+            for n in [1] + [self.sub << j for j in range(self.max_run.bit_length())]:
+                self._grids[n] = self._call(self._integrator(n))
+                if n > 1:
+                    self._event_maps[n] = self._call(self._events.map(n))
 
     def _ddq(self, x: np.ndarray) -> list[np.ndarray]:
         """[the consistent ddq at the state x] (the linear stabilised rows solved)."""
@@ -232,15 +237,15 @@ class GaitDesigner:
         the DAE) is within about 1e-8 s of the true one; one IDAS run from xa gives the
         state there, and Newton steps in time along the solution's Taylor expansion
         x + δ f + δ² f'/2 (|δ| ~ 1e-8 s: the expansion's error is ~1e-24 times the third
-        time derivative) move it onto the root, within ``event_tol`` on its far side (g >= 0).  None
-        when IDAS fails: the caller locates by runs alone."""
-        from scipy.optimize import brentq
+        time derivative) move it onto the root, within ``event_tol`` on its far side
+        (g >= 0).  None when IDAS fails: the caller locates by runs alone."""
         tol = self.settings.event_tol
         fa, fb = (self._flow(x) for x in (xa, xb))
-        if not g(xa) < 0:
+        g_a = g(xa)
+        if not g_a < 0:
             return 0.0, xa.copy()
-        t = brentq(lambda tau: g(self._hermite_state(xa, xb, fa, fb, h, tau)), 0.0, h,
-                   xtol=tol, rtol=4 * np.finfo(float).eps)
+        t = first_crossing(lambda tau: g(self._hermite_state(xa, xb, fa, fb, h, tau)), h, g_a,
+                           tol)
         try:
             x = self._integrate(xa, t)
         except StepFailed:

@@ -69,7 +69,8 @@ class IntegratorSettings:
 
     Attributes:
         abstol, reltol: IDAS tolerances (> 0).
-        output_step: output (and event-check) interval [s], > 0.
+        output_step: the longest interval between samples [s], > 0 (events are checked
+            8 times per interval).
         max_time: stop without heel strike after this time [s], > output_step.
         event_tol: time tolerance of heel-strike and knee event location [s].
         impasse_tol: tolerance on the monitor at a located impasse (|m| - threshold).

@@ -164,12 +164,13 @@ class StepRun:
 
     def scan(self, length: float) -> bool:
         """A run of ``length`` seconds by one IDAS run, with outputs at most an output step
-        apart and ``sub`` states inside each interval; an event found between two of them
+        apart (a power of two of them) and ``sub`` states inside each interval; an event found between two of them
         is located on that short interval (its end state already known).  The length is
         planned (:meth:`plan_run`) to end just past the impasse threshold or at most
         ``max_run`` output steps on.  True when the step has ended."""
         d, k = self.d, self.d.sub
         n = max(1, math.ceil(length / self.s.output_step - 1e-9))
+        n = 1 << (n - 1).bit_length()           # a power of two: few integrators to build
         hm = length / n                         # the output interval of this run
         hs = hm / k
         try:

@@ -37,6 +37,8 @@ def design_stage(ctx: ReproduceContext) -> None:
              "by gaitopt's start-energy search for its policy (repeatability first, then the "
              "least total input).")
     policies = _policy_table(specs, designed)
+    paths = [ctx.problems / f"thesis-case{k}.toml" for k in (1, 2, 3, 4)]
+    search_rows, summary["design_start_search"] = _search_table(paths)
     rep.table(["case", "Vp [m/s]", "policy", "mid-step injections", "start input [J]",
                "mid-step input [J]", "repeatability [rad]", "step period [s]", "wall time [s]"],
               policies)
@@ -44,6 +46,20 @@ def design_stage(ctx: ReproduceContext) -> None:
         ["case", "speed", "policy", "mid_step_injections", "energy_input_start",
          "energy_input_mid_step", "repeatability_error", "step_period", "wall_time_s"], r))
         for r in policies]
+    slow = search_rows[0]
+    rep.para("The start-energy search of each case (its file's range and grid, then Brent "
+             "between the best grid point's neighbours; the grid on two processes): the "
+             "start energies that complete a step at all, the best, and where its swing "
+             "foot lands beside the start posture's step. At the slowest speed the best "
+             f"design repeats its posture only to {slow[5]:.3f} rad because its step lands "
+             f"short, at x_e = {slow[6]:.3f} m against the start posture's {slow[7]:.3f} m: "
+             f"only start energies in {slow[3]} J complete a step there, and in that window "
+             "the swing foot, tied to the torso by S4, comes down early; more start energy "
+             "flings the swing leg up or leaves the look-ahead without an admissible "
+             "injection (the scan in the summary lists each candidate's outcome).")
+    rep.table(["case", "Vp [m/s]", "designs", "completing start energies [J]",
+               "best start energy [J]", "repeatability [rad]", "landing x_e [m]",
+               "start posture's step [m]", "search wall time [s]"], search_rows)
     rep.table(["case", "Vp [m/s]", "status", "step period [s]", "start input [J]",
                "mid-step input [J]", "total input [J]", "repeatability error [rad]"],
               [[r["problem"], r["speed"], r["status"], r["step_period"], r["energy_input_start"],
@@ -114,3 +130,36 @@ def _policy_table(specs, designed) -> list[list]:
                          g.repeatability_error(model.R) if g.completed else None,
                          g.step_period if g.completed else None, g.info["wall_time_s"]])
     return rows
+
+
+def _search_table(paths) -> tuple[list[list], list[dict]]:
+    """Per case: the start-energy search with the file's policy over the file's range (its
+    ``start_energy = "auto"``) — how many designs, which start energies complete a step at
+    all, the best and its repeatability, and where that step's swing foot lands against
+    the start posture's step (the repeatability's limit: a step that lands short cannot
+    repeat the posture)."""
+    import time
+    from gaitopt.design.start_energy import design_gait
+    from gaitopt.model.biped import BipedModel
+    rows, records = [], []
+    specs = [load_problem(p, ["injection.start_energy=auto"]) for p in paths]
+    for spec in sorted(specs, key=lambda s: s.design.speed):
+        model = BipedModel(spec.params)
+        t0 = time.perf_counter()
+        best = design_gait(spec, model)
+        wall = time.perf_counter() - t0
+        scan = best.info["start_energy_scan"]
+        done = [r["start_energy"] for r in scan if r["status"] == "heel_strike"]
+        land = (float(np.array(model.swing_foot(best.heel_strike.q)).ravel()[0])
+                if best.completed else None)
+        start_step = -float(np.array(model.swing_foot(np.array(spec.initial.q))).ravel()[0])
+        rows.append([spec.name, spec.design.speed, len(scan),
+                     f"{min(done):.2f}-{max(done):.2f}" if done else "none",
+                     best.info["start_energy"],
+                     best.repeatability_error(model.R) if best.completed else None,
+                     land, start_step, wall])
+        records.append({**dict(zip(["case", "speed", "designs", "completing_start_energies",
+                                    "best_start_energy", "repeatability_error",
+                                    "landing_x", "start_step", "wall_time_s"], rows[-1])),
+                        "scan": scan})
+    return rows, records
