@@ -37,8 +37,6 @@ def design_stage(ctx: ReproduceContext) -> None:
              "by gaitopt's start-energy search for its policy (repeatability first, then the "
              "least total input).")
     policies = _policy_table(specs, designed)
-    paths = [ctx.problems / f"thesis-case{k}.toml" for k in (1, 2, 3, 4)]
-    search_rows, summary["design_start_search"] = _search_table(paths)
     rep.table(["case", "Vp [m/s]", "policy", "mid-step injections", "start input [J]",
                "mid-step input [J]", "repeatability [rad]", "step period [s]", "wall time [s]"],
               policies)
@@ -46,20 +44,7 @@ def design_stage(ctx: ReproduceContext) -> None:
         ["case", "speed", "policy", "mid_step_injections", "energy_input_start",
          "energy_input_mid_step", "repeatability_error", "step_period", "wall_time_s"], r))
         for r in policies]
-    slow = search_rows[0]
-    rep.para("The start-energy search of each case (its file's range and grid, then Brent "
-             "between the best grid point's neighbours; the grid on two processes): the "
-             "start energies that complete a step at all, the best, and where its swing "
-             "foot lands beside the start posture's step. At the slowest speed the best "
-             f"design repeats its posture only to {slow[5]:.3f} rad because its step lands "
-             f"short, at x_e = {slow[6]:.3f} m against the start posture's {slow[7]:.3f} m: "
-             f"only start energies in {slow[3]} J complete a step there, and in that window "
-             "the swing foot, tied to the torso by S4, comes down early; more start energy "
-             "flings the swing leg up or leaves the look-ahead without an admissible "
-             "injection (the scan in the summary lists each candidate's outcome).")
-    rep.table(["case", "Vp [m/s]", "designs", "completing start energies [J]",
-               "best start energy [J]", "repeatability [rad]", "landing x_e [m]",
-               "start posture's step [m]", "search wall time [s]"], search_rows)
+    _report_search(ctx)
     rep.table(["case", "Vp [m/s]", "status", "step period [s]", "start input [J]",
                "mid-step input [J]", "total input [J]", "repeatability error [rad]"],
               [[r["problem"], r["speed"], r["status"], r["step_period"], r["energy_input_start"],
@@ -163,3 +148,24 @@ def _search_table(paths) -> tuple[list[list], list[dict]]:
                                     "landing_x", "start_step", "wall_time_s"], rows[-1])),
                         "scan": scan})
     return rows, records
+
+
+def _report_search(ctx: ReproduceContext) -> None:
+    """The start-energy search of each thesis case, and why the slow case repeats worst."""
+    rep = ctx.report
+    paths = [ctx.problems / f"thesis-case{k}.toml" for k in (1, 2, 3, 4)]
+    search_rows, ctx.summary["design_start_search"] = _search_table(paths)
+    slow = search_rows[0]
+    rep.para("The start-energy search of each case (its file's range and grid, then Brent "
+             "between the best grid point's neighbours; the grid on two processes): the "
+             "start energies that complete a step at all, the best, and where its swing "
+             "foot lands beside the start posture's step. At the slowest speed the best "
+             f"design repeats its posture only to {slow[5]:.3f} rad because its step lands "
+             f"short, at x_e = {slow[6]:.3f} m against the start posture's {slow[7]:.3f} m: "
+             f"only start energies in {slow[3]} J complete a step there, and in that window "
+             "the swing foot, tied to the torso by S4, comes down early; more start energy "
+             "flings the swing leg up or leaves the look-ahead without an admissible "
+             "injection (the scan in the summary lists each candidate's outcome).")
+    rep.table(["case", "Vp [m/s]", "designs", "completing start energies [J]",
+               "best start energy [J]", "repeatability [rad]", "landing x_e [m]",
+               "start posture's step [m]", "search wall time [s]"], search_rows)
