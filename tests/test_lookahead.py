@@ -204,3 +204,44 @@ def test_ctrl_c_during_a_design_interrupts_it():
             designer.design(np.array(spec.initial.q), None, spec.injection)
     timer.join()
     assert signal.getsignal(signal.SIGINT) is before
+
+
+class _FakeShot:
+    def __init__(self, status: str, energy: float):
+        from types import SimpleNamespace
+        self.status, self.energy = status, energy
+        self.heel = SimpleNamespace(physical=True) if status == "heel_strike" else None
+
+
+class _FakeShooter:
+    """Rule 2's view of an impasse: below ``least`` a shot ends at another impasse, from it
+    to ``fling`` in a heel strike, above ``fling`` with the foot flung up."""
+
+    def __init__(self, least: float, fling: float = float("inf")):
+        from types import SimpleNamespace
+        from gaitopt.design.settings import InjectionPolicy
+        self.run = SimpleNamespace(policy=InjectionPolicy(policy="fewest"))
+        self.foot = np.array([0.1, 0.05])            # ahead of the stance foot
+        self.least, self.fling, self.shot = least, fling, []
+
+    def shoot(self, energy: float):
+        self.shot.append(energy)
+        return _FakeShot("foot_too_high" if energy > self.fling else
+                         "impasse" if energy < self.least else "heel_strike", energy)
+
+
+@pytest.mark.parametrize("least", [0.01, 0.3, 7.0])
+def test_rule_2_finds_the_least_finishing_energy(least):
+    """Shots below the least finishing energy end at impasses: rule 2 scans past them and
+    returns the least energy that finishes, to REFINE_TOL (from above), whether it lies
+    below the grid, inside it or between grid points."""
+    done = lookahead._finish(_FakeShooter(least))
+    assert done.status == "heel_strike"
+    assert least <= done.energy <= least / (1 - lookahead.REFINE_TOL)
+
+
+def test_rule_2_stops_at_a_flung_foot():
+    """A grid shot that flings the foot up ends the scan: nothing above it is shot."""
+    sh = _FakeShooter(least=5.0, fling=1.0)         # flung up before anything finishes
+    assert lookahead._finish(sh) is None
+    assert max(sh.shot) < 2.0

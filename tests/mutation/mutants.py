@@ -254,4 +254,7 @@ MUTANTS: tuple[Mutant, ...] = (
            "return crossing_bracket(g, lo, hi, g(lo), width * lo)[0]",
            "return crossing_bracket(g, lo, hi, g(lo), width * lo)[1]", DESIGN,
            "rule 3 keeps an arc that ends above the line"),
+    Mutant("finish_not_below_the_grid", "gaitopt/design/lookahead.py",
+           "        lo = hi / 4\n", "        return sh.shoot(hi)\n", DESIGN,
+           "rule 2 keeps the grid's least energy when less would finish"),
 )
