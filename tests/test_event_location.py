@@ -48,7 +48,6 @@ def test_an_impasse_between_outputs_is_located_as_well_as_by_runs(case4, k):
     runs at a 1000 times tighter tolerance, from the same state."""
     spec, model, d, gait = case4
     thr = spec.injection.monitor_threshold
-    d.stop_monitor = thr
     x0, to_impasse = _before_impasse(gait, k)
     hs = spec.integrator.output_step / d.sub
     xs = d._integrate_outputs(x0, hs, int(to_impasse / hs) + 1)
@@ -89,7 +88,6 @@ def test_fast_and_before_choose_the_same_fewest_design(case4):
         assert last > last_before
         k = np.nonzero(before.t == before.injections[-1].t)[0][-1]
         thr = spec.injection.monitor_threshold
-        d.stop_monitor = thr
         hs = spec.integrator.output_step / 32
         xs = d._integrate_outputs(np.r_[before.q[k], before.dq[k]], hs, 32 * 3)
         assert np.abs(d._event_values(xs)[:, 3]).min() < thr      # the dip it missed
