@@ -4,15 +4,17 @@ Semi-explicit DAE: differential states x = (q, dq), algebraic states z = ddq,
 
     q' = dq,   dq' = ddq,   0 = r(q, dq, ddq)      (r: the stabilised S1..S5 rows)
 
-integrated by SUNDIALS IDAS through ``casadi.integrator('idas')`` over output
-intervals (default 2 ms).  Along the solution gaitopt watches
+integrated by SUNDIALS IDAS through ``casadi.integrator('idas')``, one run between
+events, with samples at most ``output_step`` (2 ms) apart and the event functions
+checked 8 times per sample interval.  Along the solution gaitopt watches
 
 * the swing-leg singularity measure m (``GaitConstraints.swing_monitor``): the
   constant-energy row S5 and the S4 row become parallel in (ddq3, ddq4) at an
   *impasse point*, where the solution ceases to exist.  At rest the S5 row is zero
   (∂V/∂dq = D dq), so the DAE is singular there as well.  The crossing of
-  |m| = ``monitor_threshold`` is located by root finding on the output interval,
-  then an **energy injection** is applied: a velocity jump of the swing leg along the
+  |m| = ``monitor_threshold`` is located between the two checks that bracket it
+  (Hermite root, one IDAS run, Newton steps in time), then an **energy injection** is
+  applied: a velocity jump of the swing leg along the
   one direction that leaves S1'..S4' unchanged, of a size set by the policy.
   IDAS is then restarted from the new, consistent state (z from the linear system);
 * heel strike: swing-foot height y_e = 0 while descending, after the foot has lifted,

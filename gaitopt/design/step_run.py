@@ -1,13 +1,14 @@
-"""One designed step, output interval by output interval (thesis ch. 3's DAE as events).
+"""One designed step, run by run between events (thesis ch. 3's DAE as events).
 
 :class:`StepRun` holds the state of one integration of the constraint-function DAE
-(:class:`~gaitopt.design.dae.GaitDesigner` supplies the IDAS step, the event values and
-the injections) and advances it until heel strike or a stop.  On every output interval
-it watches, in this order: the impasse (|m| below the policy's threshold, or an IDAS
-failure, which counts as past an impasse), swing-knee hyperextension (q4 < 0) and ground
-contact of the swing foot after it has lifted; the earliest is located by root finding
-and handled (heel strike, scuff, injection, ...).  Without an event, a collapsing hip or
-a swing foot flung up ends the step.
+(:class:`~gaitopt.design.dae.GaitDesigner` supplies the IDAS runs, the event values and
+the injections) and advances it until heel strike or a stop.  At every check (8 per
+output interval in the fast implementation, one in the previous) it watches, in this
+order: the impasse (|m| below the policy's threshold, or an IDAS failure, which counts
+as past an impasse), swing-knee hyperextension (q4 < 0) and ground contact of the swing
+foot after it has lifted; the earliest is located by root finding and handled (heel
+strike, scuff, injection, ...).  Without an event, a collapsing hip or a swing foot
+flung up ends the step.
 """
 from __future__ import annotations
 
