@@ -162,6 +162,30 @@ def test_sigint_ends_cleanly_with_nothing_written(tmp_path):
     assert not out.exists() and _leftovers(tmp_path) == []
 
 
+@pytest.mark.slow          # several seconds; CI runs the slow checks too
+def test_ctrl_c_during_the_parallel_start_energy_scan(tmp_path):
+    """Ctrl-C reaches the whole process group (the CLI and its two scan workers): the
+    CLI stops at once, says so, and writes nothing; the workers do not report it too, and
+    none is left behind."""
+    out = tmp_path / "r"
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    proc = subprocess.Popen([sys.executable, "-m", "gaitopt", "design", CASE4, "--set",
+                             "injection.start_energy=auto", "--out", str(out)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    time.sleep(1.5)                                  # inside the grid of the scan
+    assert proc.poll() is None
+    os.killpg(proc.pid, signal.SIGINT)
+    t0 = time.time()
+    out_text, err = proc.communicate(timeout=60)
+    assert time.time() - t0 < 5.0
+    assert proc.returncode == 130 and "interrupted" in err
+    assert "Traceback" not in err and "ForkPoolWorker" not in err + out_text
+    assert not out.exists() and _leftovers(tmp_path) == []
+    with pytest.raises(ProcessLookupError):          # the group is gone: no worker left
+        os.killpg(proc.pid, 0)
+
+
 def test_require_complete_accepts_a_result_inside_a_complete_report(tmp_path):
     with io.result_folder(tmp_path / "rep") as tmp:
         (tmp / "walk").mkdir()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import signal
 from dataclasses import replace
 from typing import Any, Callable, Iterable, Protocol
 
@@ -54,6 +55,12 @@ def default_workers() -> int:
 _SCAN: tuple | None = None      # (designer, q0, dq0, injection) of the scan, for the workers
 
 
+def _worker_ignores_ctrl_c() -> None:
+    """A Ctrl-C reaches the whole process group: the parent stops the scan (and the pool),
+    the workers do not each report it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _design_at(E0: float) -> Gait:
     designer, q0, dq0, injection = _SCAN
     return designer.design(q0, dq0, replace(injection, start_energy=E0))
@@ -69,7 +76,8 @@ def _design_all(designer, q0, dq0, injection, energies: list[float],
         return
     _SCAN = (designer, q0, dq0, injection)
     try:
-        with multiprocessing.get_context("fork").Pool(min(workers, len(energies))) as pool:
+        with multiprocessing.get_context("fork").Pool(min(workers, len(energies)),
+                                                      _worker_ignores_ctrl_c) as pool:
             yield from zip(energies, pool.imap(_design_at, energies))
     finally:
         _SCAN = None
