@@ -26,7 +26,6 @@ import numpy as np
 
 from gaitopt.core import codegen
 from gaitopt.design.constraint_functions import GaitConstraints, constraint_expressions
-from gaitopt.model.biped import BipedModel
 
 
 @dataclass(frozen=True)
@@ -44,8 +43,10 @@ class DesignFunctions:
     values: np.ndarray
 
 
-def _symbolic(model: BipedModel, approach: str) -> list[ca.Function]:
-    """dae, its Jacobian, events, ddq with the targets and gains symbolic."""
+def _symbolic(gc: GaitConstraints) -> list[ca.Function]:
+    """dae, its Jacobian, events, ddq with the targets and gains symbolic (m, from the
+    rows' ddq coefficients, does not depend on them)."""
+    model, approach = gc.model, gc.design.approach
     y, z = ca.SX.sym("y", 10), ca.SX.sym("z", 5)
     s, h = ca.SX.sym("s"), ca.SX.sym("h")
     x0, f0 = ca.SX.sym("x0", 10), ca.SX.sym("f0", 10)
@@ -64,10 +65,9 @@ def _symbolic(model: BipedModel, approach: str) -> list[ca.Function]:
     A = ca.jacobian(r_q, ddq)                        # r is linear in ddq
     b = -ca.substitute(r_q, ddq, ca.SX.zeros(5))
     A, b = (ca.substitute(e, ca.vertcat(q, dq), xs) for e in (A, b))
-    row4, row5 = A[3, 3:5], A[4, 3:5]
-    m = (row4[0] * row5[1] - row4[1] * row5[0]) / (ca.norm_2(row4) * ca.norm_2(row5) + 1e-300)
     events = ca.Function("gait_events", [xs],
-                         [ca.vertcat(model.swing_foot(xs[:5]), xs[4], m,
+                         [ca.vertcat(model.swing_foot(xs[:5]), xs[4],
+                                     gc.swing_monitor(xs[:5], xs[5:]),
                                      model.joint_positions(xs[:5])[1, 2])], ["x"], ["e"])
     ddq_fn = ca.Function("gait_consistent_ddq", [xs, g], [ca.solve(A, b)], ["x", "design"],
                          ["ddq"])
@@ -78,7 +78,7 @@ def design_functions(gc: GaitConstraints, compile: bool = True) -> DesignFunctio
     """The hot-path Functions of the design of ``gc`` (compiled and cached when
     ``compile``)."""
     model, design = gc.model, gc.design
-    functions = _symbolic(model, design.approach) + [
+    functions = _symbolic(gc) + [
         gc.swing_monitor, model.energy, gc.injection_direction, model.mass_matrix]
     if compile and codegen.find_compiler() is not None:
         built = codegen.compile_functions(functions, "gait_design", flags=("-O1",))

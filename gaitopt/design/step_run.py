@@ -130,7 +130,8 @@ class StepRun:
         the designer's ``sub`` > 1, on ``sub`` states between outputs (:meth:`scan`).  The
         run length is planned from the trend of |m| (:meth:`plan_run`), because a run that
         goes past an impasse fails, and a failed IDAS run is costly (about 5-10 ms of
-        convergence failures); a run that fails anyway is redone interval by interval."""
+        convergence failures); a run that fails anyway is halved (fast) or redone interval
+        by interval."""
         s = self.s
         h = s.output_step
         horizon = s.max_time
@@ -165,8 +166,9 @@ class StepRun:
 
     def scan(self, length: float) -> bool:
         """A run of ``length`` seconds by one IDAS run, with outputs at most an output step
-        apart (a power of two of them) and ``sub`` states inside each interval; an event found between two of them
-        is located on that short interval (its end state already known).  The length is
+        apart (a power of two of them) and ``sub`` states inside each interval; an event
+        found between two of them is located on that short interval (its end state
+        already known).  The length is
         planned (:meth:`plan_run`) to end just past the impasse threshold or at most
         ``max_run`` output steps on.  True when the step has ended."""
         d, k = self.d, self.d.sub
@@ -204,33 +206,33 @@ class StepRun:
             return math.inf
         return 2 * y_now * dt / (y_prev - y_now) + self.s.output_step
 
+    def event_masks(self, es: np.ndarray, lifted) -> tuple[np.ndarray, ...]:
+        """Which rows of event values es (one per check) have an impasse (|m| below the
+        threshold), a knee bent backward (q4 < 0), the swing foot at the ground after it
+        has lifted (or below its start before), given ``lifted`` for each row."""
+        thr, y = self.policy.monitor_threshold, es[:, 1]
+        return (np.abs(es[:, 3]) < thr, es[:, 2] < 0,
+                (y <= 0) & (lifted | (y < self.foot0 - self.s.lift_height)))
+
     def first_candidate(self, es: np.ndarray, k: int) -> int | None:
         """The index of the first row of event values es (states k per output interval)
-        with a candidate event (:meth:`candidates`, vectorised), or None."""
-        s, thr = self.s, self.policy.monitor_threshold
-        y = es[:, 1]
-        up = y > self.lift_level
-        main = np.zeros(len(y), bool)
+        with a candidate event (:meth:`event_masks`), or None."""
+        up = es[:, 1] > self.lift_level
+        main = np.zeros(len(up), bool)
         main[k - 1::k] = up[k - 1::k]
         # lifted is updated at the outputs: it holds from the state after a lifted output
         lifted = self.lifted | np.r_[False, np.logical_or.accumulate(main)[:-1]]
-        hit = ((np.abs(es[:, 3]) < thr) | (es[:, 2] < 0)
-               | ((y <= 0) & (lifted | (y < self.foot0 - s.lift_height))))
-        idx = np.flatnonzero(hit)
+        impasse, knee, ground = self.event_masks(es, lifted)
+        idx = np.flatnonzero(impasse | knee | ground)
         return int(idx[0]) if idx.size else None
 
     def candidates(self, e1, failed: bool) -> list[str]:
-        """The events an interval ending at event values e1 may contain (see
-        :meth:`after_interval`)."""
-        s, thr = self.s, self.policy.monitor_threshold
-        out = []
-        if failed or abs(e1[3]) < thr:
-            out.append("impasse")
-        if not failed and e1[2] < 0:
-            out.append("knee")
-        if not failed and e1[1] <= 0 and (self.lifted or e1[1] < self.foot0 - s.lift_height):
-            out.append("ground")
-        return out
+        """The events an interval ending at event values e1 may contain (an IDAS failure
+        counts as past an impasse)."""
+        if failed:
+            return ["impasse"]
+        hits = self.event_masks(np.asarray(e1)[None, :], self.lifted)
+        return [kind for kind, hit in zip(("impasse", "knee", "ground"), hits) if hit[0]]
 
     def plan_run(self, m_prev: float, m_now: float, dt: float | None = None) -> None:
         """Plan the next run from |m| at the last two outputs.  ``dt`` None (fast=False):
