@@ -187,9 +187,9 @@ class StepRun:
         es = d._event_values(xs)
         first = self.first_candidate(es, k)
         t0 = self.t
-        for i in range(k - 1, (n * k if first is None else first), k):   # outputs before it
-            if self.after_interval(xs[:, i], es[i], False, hm, plan=False):
-                return True
+        if self.record_outputs(xs, es, np.arange(k - 1, n * k if first is None else first, k),
+                               hm):                                     # outputs before it
+            return True
         if first is not None:
             if first > 0:                  # the short interval's start (not a sample)
                 self.t, self.x = t0 + first * hs, xs[:, first - 1]
@@ -269,18 +269,45 @@ class StepRun:
             x1, e1, failed = None, None, True
         return self.after_interval(x1, e1, failed, h)
 
-    def after_interval(self, x1, e1, failed: bool, h: float, plan: bool = True) -> bool:
+    def after_interval(self, x1, e1, failed: bool, h: float) -> bool:
         """Check one output interval that ends at x1 (event values e1): an event is located
         and handled from the interval's start; otherwise x1 is recorded and the stops are
         checked.  True when the step has ended."""
-        s = self.s
         candidates = self.candidates(e1, failed)
         if candidates:
             return self.event(candidates, h)
-        if plan:
-            self.plan_run(abs(self.m_last), abs(e1[3]))
+        self.plan_run(abs(self.m_last), abs(e1[3]))
         self.m_last = e1[3]
         self.record(self.t + h, x1)
+        if self.stops(e1):
+            return True
+        self.lifted = self.lifted or e1[1] > self.lift_level
+        return False
+
+    def record_outputs(self, xs: np.ndarray, es: np.ndarray, idx: np.ndarray,
+                       h: float) -> bool:
+        """:meth:`after_interval` for the outputs ``idx`` (columns of xs, rows of event
+        values es, ``h`` apart) of one run, none of which has a candidate event: each is
+        recorded up to the first that stops the step.  True when the step has ended."""
+        if idx.size == 0:
+            return False
+        s, rows = self.s, es[idx]
+        bad = np.flatnonzero((rows[:, 4] < s.min_hip_height) | (rows[:, 1] > s.max_foot_height))
+        last = int(bad[0]) if bad.size else idx.size - 1
+        t = self.t
+        for i in idx[:last + 1]:         # times summed one by one, as record() does
+            t += h
+            self.ts.append(t)
+            self.xs.append(xs[:, i].copy())
+        self.t, self.x, self.m_last = t, xs[:, idx[last]], rows[last, 3]
+        if bad.size:
+            return self.stops(rows[last])
+        self.lifted = self.lifted or bool(np.any(rows[:, 1] > self.lift_level))
+        return False
+
+    def stops(self, e1: np.ndarray) -> bool:
+        """A collapsing hip or a swing foot flung up (event values e1 now) ends the step."""
+        s = self.s
         if e1[4] < s.min_hip_height:
             return self.stop("collapse", f"hip dropped below {s.min_hip_height} m at "
                              f"t = {self.t:.4f} s")
@@ -288,7 +315,6 @@ class StepRun:
             return self.stop("foot_too_high", (
                 f"swing foot rose above {s.max_foot_height} m at t = {self.t:.4f} s: the "
                 "injections fling the swing leg up instead of carrying it over"))
-        self.lifted = self.lifted or e1[1] > self.lift_level
         return False
 
     def event(self, candidates: list[str], h: float, x_end: np.ndarray | None = None) -> bool:
