@@ -1,5 +1,5 @@
 """Events found between the outputs of one IDAS run (the fast design) and the start-energy
-scan on forked processes.
+search on forked processes (its scan and its refinement rounds).
 
 Tolerances: the located impasse against the same crossing located by Newton's method on
 IDAS runs at rtol = atol = 1e-13 (the reference): time 2e-9 s, state 1e-6 (measured:
@@ -16,7 +16,8 @@ import pytest
 
 from gaitopt.app.spec import load_problem
 from gaitopt.design.dae import GaitDesigner
-from gaitopt.design.start_energy import default_workers, design_gait
+from gaitopt.design.start_energy import (REFINE_ROUNDS, default_workers, design_gait,
+                                         refinement_points)
 from gaitopt.model.biped import BipedModel
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
@@ -97,14 +98,47 @@ def test_fast_and_before_choose_the_same_fewest_design(case4):
 
 @pytest.mark.skipif(default_workers() < 2, reason="needs two cores and fork")
 def test_the_scan_on_two_processes_designs_what_one_process_designs():
-    """A short start-energy search of case 4 (three grid points and Brent) on two forked
-    processes and in this one: the same candidates, with the same outcomes."""
+    """A short start-energy search of case 4 (three grid points and the halving rounds) on
+    two forked processes and in this one: the same candidates, with the same outcomes."""
     spec = load_problem(PROBLEMS / "thesis-case4.toml",
                         ["injection.start_energy=auto", "injection.start_energy_low=8.0",
                          "injection.start_energy_high=9.0", "injection.start_energy_count=3"])
     model = BipedModel(spec.params)
     two = design_gait(spec, model, workers=2)
     one = design_gait(spec, model, workers=1)
+    energies = [r["start_energy"] for r in one.info["start_energy_scan"]]
+    assert 3 < len(energies) <= 3 + 2 * REFINE_ROUNDS      # the grid, then the rounds
+    assert all(8.0 <= E <= 9.0 for E in energies)
     assert two.info["start_energy_scan"] == one.info["start_energy_scan"]
     assert two.info["start_energy"] == one.info["start_energy"]
     np.testing.assert_array_equal(two.q, one.q)
+
+
+def test_a_refinement_round_halves_the_intervals_beside_the_best():
+    """Midpoints of the intervals next to the least score; one at an end of the samples;
+    none where the interval is already within the tolerance; a tie goes to the lower
+    energy (so a round does not depend on the order the designs finished in)."""
+    inf = float("inf")
+    assert refinement_points({2.0: 0.3, 3.0: 0.1, 4.0: 0.2, 5.0: inf}, 0.01) == [2.5, 3.5]
+    assert refinement_points({3.0: 0.2, 2.0: 0.1}, 0.01) == [2.5]
+    assert refinement_points({5.0: 0.1, 4.0: 0.2, 3.0: inf}, 0.01) == [4.5]
+    assert refinement_points({2.0: 0.3, 3.0: 0.1, 3.005: 0.2}, 0.01) == [2.5]
+    assert refinement_points({2.0: 0.1, 2.005: 0.2}, 0.01) == []
+    assert refinement_points({2.0: 0.3, 3.0: 0.1, 4.0: 0.1, 5.0: 0.3}, 0.01) == [2.5, 3.5]
+
+
+def test_the_rounds_close_in_on_a_single_minimum():
+    """On a score with one minimum inside the scanned range, REFINE_ROUNDS rounds leave a
+    sample within 1/2**REFINE_ROUNDS of the grid spacing of it (the bracket halves each
+    round), and the search stops at the tolerance on a minimum at a grid point."""
+    for best in (8.3, 2.0 + 12 * 0.618, 14.0):
+        samples = {float(E): abs(E - best) for E in np.linspace(2.0, 14.0, 13)}
+        for _ in range(REFINE_ROUNDS):
+            for E in refinement_points(samples, 1e-3 * 12):
+                samples[E] = abs(E - best)
+        assert min(samples, key=samples.get) == pytest.approx(best, abs=0.5 ** REFINE_ROUNDS)
+    samples = {float(E): abs(E - 8.0) for E in np.linspace(2.0, 14.0, 13)}
+    for _ in range(20):
+        for E in refinement_points(samples, 0.012):
+            samples[E] = abs(E - 8.0)
+    assert len(samples) <= 13 + 2 * 7          # 1 J halved to 0.012 J: seven rounds at most

@@ -1,13 +1,15 @@
 """From a ``design`` problem to a ``Gait``: the constraint-function DAE, with the optional
-start-energy search (thesis §5.2's trial and error, automated)."""
+start-energy search (thesis §5.2's trial and error, automated): a scan, then a
+refinement by halving around the best, both on forked processes."""
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing
 import os
 import signal
 from dataclasses import replace
-from typing import Any, Callable, Iterable, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
@@ -40,24 +42,25 @@ def _score(gait: Gait, relabel: np.ndarray) -> float:
 
 REPEATABILITY_TIE = 1e-3    # rad: repeatability errors this close count as equal
 START_ENERGY_TOL = 1e-3     # the refinement's tolerance, relative to the scanned range
-MAX_WORKERS = 2             # processes of the start-energy scan (the machines have 2 cores)
+REFINE_ROUNDS = 6           # rounds of the refinement, two designs each
+MAX_WORKERS = 2             # processes of the start-energy search (the machines have 2 cores)
 
 
 def default_workers() -> int:
-    """Processes for the start-energy scan: up to ``MAX_WORKERS``, one per core, and only
+    """Processes for the start-energy search: up to ``MAX_WORKERS``, one per core, and only
     where processes can be forked (a forked worker inherits the built model and the loaded
-    compiled DAE, so it starts in milliseconds; elsewhere the scan runs in this process)."""
+    compiled DAE, so it starts in milliseconds; elsewhere the search runs in this process)."""
     if "fork" not in multiprocessing.get_all_start_methods():
         return 1
     return max(1, min(MAX_WORKERS, os.cpu_count() or 1))
 
 
-_SCAN: tuple | None = None      # (designer, q0, dq0, injection) of the scan, for the workers
+_SCAN: tuple | None = None      # (designer, q0, dq0, injection) of the search, for the workers
 
 
 def _worker_ignores_ctrl_c() -> None:
-    """A Ctrl-C reaches the whole process group: the parent stops the scan (and the pool),
-    the workers do not each report it."""
+    """A Ctrl-C reaches the whole process group: the parent stops the search (and the
+    pool), the workers do not each report it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
@@ -66,21 +69,33 @@ def _design_at(E0: float) -> Gait:
     return designer.design(q0, dq0, replace(injection, start_energy=E0))
 
 
-def _design_all(designer, q0, dq0, injection, energies: list[float],
-                workers: int) -> Iterable[tuple[float, Gait]]:
-    """The designs at ``energies``, in order, on ``workers`` forked processes (or here)."""
+@contextlib.contextmanager
+def _designs(designer, q0, dq0, injection, workers: int):
+    """``designs(energies)``: the designs at those start energies, in order, on ``workers``
+    processes forked once for the whole search (or here, with one)."""
     global _SCAN
-    if workers <= 1 or len(energies) <= 1:
-        for E0 in energies:
-            yield E0, designer.design(q0, dq0, replace(injection, start_energy=E0))
+    if workers <= 1:
+        yield lambda energies: [designer.design(q0, dq0, replace(injection, start_energy=E0))
+                                for E0 in energies]
         return
     _SCAN = (designer, q0, dq0, injection)
     try:
-        with multiprocessing.get_context("fork").Pool(min(workers, len(energies)),
-                                                      _worker_ignores_ctrl_c) as pool:
-            yield from zip(energies, pool.imap(_design_at, energies))
+        with multiprocessing.get_context("fork").Pool(workers, _worker_ignores_ctrl_c) as pool:
+            yield lambda energies: pool.map(_design_at, energies, chunksize=1)
     finally:
         _SCAN = None
+
+
+def refinement_points(samples: dict[float, float], tol: float) -> list[float]:
+    """One round of the refinement: the midpoints of the two intervals beside the best
+    sample (start energy -> score, the least score; at an end of the samples, the one
+    interval), each only where it is longer than ``tol``.  Each round halves the bracket
+    of the best, so the refinement uses both cores: two designs per round, where Brent's
+    method needs one after the other."""
+    energies = sorted(samples)
+    i = min(range(len(energies)), key=lambda k: (samples[energies[k]], k))
+    return [0.5 * (energies[i] + energies[j]) for j in (i - 1, i + 1)
+            if 0 <= j < len(energies) and abs(energies[j] - energies[i]) > tol]
 
 
 def design_gait(spec: DesignProblem, model: BipedModel | None = None,
@@ -89,13 +104,14 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
     """Design one step for a ``design`` problem.
 
     With ``injection.start_energy = "auto"`` the start energy is scanned over
-    ``[start_energy_low, start_energy_high]`` (the grid on ``workers`` processes, by default
-    :func:`default_workers`), then refined by bounded Brent between the neighbours of the
-    best grid point; the acceptable step (heel strike, physical impact, no knee
-    hyperextension) with the smallest repeatability error is kept (among those within
-    ``REPEATABILITY_TIE`` of the best, the one with the least total input); its
-    ``info["start_energy_scan"]`` lists every candidate.  The workers change only the
-    time: every design is the same as in one process.
+    ``[start_energy_low, start_energy_high]``, then refined for up to ``REFINE_ROUNDS``
+    rounds of :func:`refinement_points` around the best acceptable design (a bracket
+    halved each round, to ``START_ENERGY_TOL`` of the range).  The acceptable step (heel
+    strike, physical impact, no knee hyperextension) with the smallest repeatability error
+    is kept (among those within ``REPEATABILITY_TIE`` of the best, the one with the least
+    total input); its ``info["start_energy_scan"]`` lists every candidate.  The designs
+    run on ``workers`` processes (by default :func:`default_workers`); they change only
+    the time: the candidates and every design are the same as in one process.
     """
     model = model or BipedModel(spec.params)
     designer = GaitDesigner(model, spec.design, spec.integrator)
@@ -118,25 +134,20 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
             progress(f"start energy {E0:7.3f} J: {gait.status}, repeatability "
                      f"{scan[-1]['repeatability_error']:.3f} rad")
 
-    def evaluate(E0: float) -> float:
-        E0 = float(E0)
-        if E0 not in cache:
-            record(E0, designer.design(q0, dq0, replace(spec.injection, start_energy=E0)))
-        return cache[E0][0]
-
-    grid = np.linspace(s.low, s.high, s.count)
-    for E0, gait in _design_all(designer, q0, dq0, spec.injection, [float(E) for E in grid],
-                                default_workers() if workers is None else workers):
-        record(E0, gait)
-    scores = [evaluate(E0) for E0 in grid]
-    i_best = int(np.argmin(scores))
-    if np.isfinite(scores[i_best]):
-        # refine between the neighbours of the best grid point (bounded Brent); outside
-        # the window of acceptable steps the score is a large finite penalty
-        from scipy.optimize import minimize_scalar
-        lo, hi = grid[max(i_best - 1, 0)], grid[min(i_best + 1, len(grid) - 1)]
-        minimize_scalar(lambda E: min(evaluate(E), 1e3), bounds=(lo, hi), method="bounded",
-                        options={"xatol": START_ENERGY_TOL * (s.high - s.low), "maxiter": 12})
+    energies = [float(E) for E in np.linspace(s.low, s.high, s.count)]
+    with _designs(designer, q0, dq0, spec.injection,
+                  default_workers() if workers is None else workers) as designs:
+        for E0, gait in zip(energies, designs(energies)):
+            record(E0, gait)
+        for _ in range(REFINE_ROUNDS):
+            scores = {E0: sc for E0, (sc, _) in cache.items()}
+            if not np.isfinite(min(scores.values())):
+                break                      # nothing acceptable to refine
+            energies = refinement_points(scores, START_ENERGY_TOL * (s.high - s.low))
+            if not energies:
+                break
+            for E0, gait in zip(energies, designs(energies)):
+                record(E0, gait)
     # the goal: repeatability of the positions first, then the least total input among
     # designs within REPEATABILITY_TIE rad of the best
     best_score = min(sc for sc, _ in cache.values())

@@ -156,8 +156,9 @@ def _report_search(ctx: ReproduceContext) -> None:
     paths = [ctx.problems / f"thesis-case{k}.toml" for k in (1, 2, 3, 4)]
     search_rows, ctx.summary["design_start_search"] = _search_table(paths)
     slow = search_rows[0]
-    rep.para("The start-energy search of each case (its file's range and grid, then Brent "
-             "between the best grid point's neighbours; the grid on two processes): the "
+    rep.para("The start-energy search of each case (its file's range and grid, then up to "
+             "six rounds that halve the bracket of the best design, two designs a round; "
+             "all on two processes): the "
              "start energies that complete a step at all, the best, and where its swing "
              "foot lands beside the start posture's step. At the slowest speed the best "
              f"design repeats its posture only to {slow[5]:.3f} rad because its step lands "
