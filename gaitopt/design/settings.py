@@ -25,7 +25,7 @@ class InjectionPolicy:
         lookahead_count: ``fewest``: energies shot per impasse (>= 2).
         lookahead_max_shots: ``fewest``: the look-ahead gives up (the step fails, saying
             so) after this many shots; of the designs the four thesis start-energy searches
-            try, those that complete need at most 238, a start energy that cannot complete
+            try, those that complete need at most 247, a start energy that cannot complete
             would otherwise search on for a thousand or more.
     """
 
