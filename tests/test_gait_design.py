@@ -3,6 +3,7 @@
 Tolerances: stabilised residual rows 1e-8 (IDAS rtol = atol = 1e-10), energy between
 injections 1e-6 J, heel-strike foot height 1e-9 m.
 """
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -180,6 +181,21 @@ def test_step_that_cannot_complete_stops_with_reason(model):
     g = GaitDesigner(model, GaitDesign(speed=1.4502)).design(
         Q0, policy=InjectionPolicy(start_energy=2.0))
     assert not g.completed and g.reason
+
+
+def test_a_flung_swing_foot_stops_the_step_at_the_first_output_above_the_limit(model):
+    """Case 1 at 10 J flings the swing foot up in the start's run: the step stops there,
+    its last sample the first above max_foot_height (the foot recomputed from q by the
+    model, not read from the designer's event values)."""
+    spec = load_problem(PROBLEMS / "thesis-case1.toml")
+    designer = GaitDesigner(model, spec.design, spec.integrator)
+    g = designer.design(Q0, policy=replace(spec.injection, start_energy=10.0))
+    assert g.status == "foot_too_high" and "rose above" in g.reason
+    y = np.array([float(model.swing_foot(q)[1]) for q in g.q])
+    limit = spec.integrator.max_foot_height
+    assert y[-1] > limit and np.all(y[:-1] <= limit)
+    steps = np.diff(g.t[1:])        # g.t[0] = g.t[1] = 0: at rest, then the start injection
+    assert np.all(steps > 0) and steps.max() <= spec.integrator.output_step + 1e-12
 
 
 def test_gait_sample_interpolates(fast_gait):

@@ -291,8 +291,7 @@ class StepRun:
         recorded up to the first that stops the step.  True when the step has ended."""
         if idx.size == 0:
             return False
-        s, rows = self.s, es[idx]
-        bad = np.flatnonzero((rows[:, 4] < s.min_hip_height) | (rows[:, 1] > s.max_foot_height))
+        bad = np.flatnonzero(np.logical_or(*self.stop_masks(rows := es[idx])))
         last = int(bad[0]) if bad.size else idx.size - 1
         t = self.t
         for i in idx[:last + 1]:         # times summed one by one, as record() does
@@ -305,13 +304,18 @@ class StepRun:
         self.lifted = self.lifted or bool(np.any(rows[:, 1] > self.lift_level))
         return False
 
+    def stop_masks(self, es: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Which rows of event values es have the hip collapsed, the swing foot flung up."""
+        return es[:, 4] < self.s.min_hip_height, es[:, 1] > self.s.max_foot_height
+
     def stops(self, e1: np.ndarray) -> bool:
         """A collapsing hip or a swing foot flung up (event values e1 now) ends the step."""
         s = self.s
-        if e1[4] < s.min_hip_height:
+        collapse, flung = self.stop_masks(np.asarray(e1)[None, :])
+        if collapse[0]:
             return self.stop("collapse", f"hip dropped below {s.min_hip_height} m at "
                              f"t = {self.t:.4f} s")
-        if e1[1] > s.max_foot_height:
+        if flung[0]:
             return self.stop("foot_too_high", (
                 f"swing foot rose above {s.max_foot_height} m at t = {self.t:.4f} s: the "
                 "injections fling the swing leg up instead of carrying it over"))
