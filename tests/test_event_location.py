@@ -16,8 +16,8 @@ import pytest
 
 from gaitopt.app.spec import load_problem
 from gaitopt.design.dae import GaitDesigner
-from gaitopt.design.start_energy import (REFINE_ROUNDS, default_workers, design_gait,
-                                         refinement_points)
+from gaitopt.design.start_energy import (REFINE_ROUNDS, REPEATABILITY_TIE, default_workers,
+                                         design_gait, preferred, refinement_points)
 from gaitopt.model.biped import BipedModel
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
@@ -142,3 +142,20 @@ def test_the_rounds_close_in_on_a_single_minimum():
         for E in refinement_points(samples, 0.012):
             samples[E] = abs(E - 8.0)
     assert len(samples) <= 13 + 2 * 7          # 1 J halved to 0.012 J: seven rounds at most
+
+
+def test_the_goal_prefers_less_input_within_the_tie_and_better_repeatability_beyond_it():
+    """The search's goal (also the report's comparison of a file's start energy with the
+    search's best): repeatability first; within REPEATABILITY_TIE the least total input;
+    with nothing acceptable the longest attempt."""
+    from types import SimpleNamespace as NS
+
+    def design(total_input: float, period: float = 0.4):
+        return NS(injections=[NS(dV=total_input)], step_period=period)
+
+    a, b, c = design(15.0), design(14.0), design(16.0)
+    assert preferred([(0.010, a), (0.010 + 0.5 * REPEATABILITY_TIE, b)]) is b
+    assert preferred([(0.010, a), (0.010 + 2 * REPEATABILITY_TIE, b)]) is a
+    assert preferred([(0.010, a), (0.0085, c), (float("inf"), b)]) is c
+    long, short = design(1.0, 0.5), design(1.0, 0.2)
+    assert preferred([(float("inf"), short), (float("inf"), long)]) is long

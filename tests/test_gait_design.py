@@ -267,11 +267,11 @@ def test_start_search_score_rejects_each_failed_check(fast_gait, model):
     """The start-energy search's score: finite for the good step, inf once its swing knee
     bends backward, its impact is unphysical, or it has no heel strike."""
     from dataclasses import replace
-    from gaitopt.design.start_energy import _score
-    assert np.isfinite(_score(fast_gait, model.R))
+    from gaitopt.design.start_energy import score
+    assert np.isfinite(score(fast_gait, model.R))
     q = fast_gait.q.copy()
     q[len(q) // 2, 4] = -0.01
-    assert _score(replace(fast_gait, q=q), model.R) == float("inf")
+    assert score(replace(fast_gait, q=q), model.R) == float("inf")
     bad_hs = replace(fast_gait.heel_strike, physical=False)
-    assert _score(replace(fast_gait, heel_strike=bad_hs), model.R) == float("inf")
-    assert _score(replace(fast_gait, status="impasse", heel_strike=None), model.R) == float("inf")
+    assert score(replace(fast_gait, heel_strike=bad_hs), model.R) == float("inf")
+    assert score(replace(fast_gait, status="impasse", heel_strike=None), model.R) == float("inf")

@@ -32,7 +32,7 @@ class DesignProblem(Protocol):
     start_search: Any                # .low, .high [J], .count, or None
 
 
-def _score(gait: Gait, relabel: np.ndarray) -> float:
+def score(gait: Gait, relabel: np.ndarray) -> float:
     """Repeatability error of an acceptable step (heel strike, physical impact, knees >= 0),
     +inf otherwise."""
     if not gait.completed or gait.swing_knee_min < 0 or not gait.heel_strike.physical:
@@ -98,6 +98,17 @@ def refinement_points(samples: dict[float, float], tol: float) -> list[float]:
             if 0 <= j < len(energies) and abs(energies[j] - energies[i]) > tol]
 
 
+def preferred(candidates: list[tuple[float, Gait]]) -> Gait:
+    """The search's goal among (score, design) pairs: the best repeatability of the
+    positions first, then the least total input among designs within
+    ``REPEATABILITY_TIE`` rad of the best; with nothing acceptable, the longest attempt."""
+    best_score = min(sc for sc, _ in candidates)
+    if not np.isfinite(best_score):
+        return max((g for _, g in candidates), key=lambda g: g.step_period)
+    near = [g for sc, g in candidates if sc <= best_score + REPEATABILITY_TIE]
+    return min(near, key=lambda g: sum(i.dV for i in g.injections))
+
+
 def design_gait(spec: DesignProblem, model: BipedModel | None = None,
                 progress: Callable[[str], None] | None = None,
                 workers: int | None = None) -> Gait:
@@ -123,7 +134,7 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
     cache: dict[float, tuple[float, Gait]] = {}
 
     def record(E0: float, gait: Gait) -> None:
-        cache[E0] = (_score(gait, model.R), gait)
+        cache[E0] = (score(gait, model.R), gait)
         scan.append({"start_energy": E0, "status": gait.status,
                      "repeatability_error": gait.repeatability_error(model.R),
                      "step_period": gait.step_period,
@@ -148,13 +159,7 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
                 break
             for E0, gait in zip(energies, designs(energies)):
                 record(E0, gait)
-    # the goal: repeatability of the positions first, then the least total input among
-    # designs within REPEATABILITY_TIE rad of the best
-    best_score = min(sc for sc, _ in cache.values())
-    near = [g for sc, g in cache.values() if sc <= best_score + REPEATABILITY_TIE]
-    best = min(near, key=lambda g: sum(i.dV for i in g.injections)) if near else None
-    if not np.isfinite(best_score):      # nothing acceptable: report the longest attempt
-        best = max((g for _, g in cache.values()), key=lambda g: g.step_period)
+    best = preferred(list(cache.values()))
     info = {**best.info, "start_energy": best.injections[0].dV if best.injections else None,
             "start_energy_scan": sorted(scan, key=lambda r: r["start_energy"])}
     object.__setattr__(best, "info", info)

@@ -10,6 +10,7 @@ from gaitopt.app.report import verdict
 from gaitopt.app.reproduce.context import ReproduceContext
 from gaitopt.app.spec import load_problem
 from gaitopt.app.workflows import run_energy_comparison
+from gaitopt.design.start_energy import REPEATABILITY_TIE, design_gait, preferred, score
 
 THESIS_END_POSTURE = [-0.114, 0.172, -0.286, -0.141, 0.100]
 
@@ -124,15 +125,18 @@ def _search_table(paths) -> tuple[list[list], list[dict]]:
     the start posture's step (the repeatability's limit: a step that lands short cannot
     repeat the posture)."""
     import time
-    from gaitopt.design.start_energy import design_gait
+    from gaitopt.design.dae import GaitDesigner
     from gaitopt.model.biped import BipedModel
     rows, records = [], []
-    specs = [load_problem(p, ["injection.start_energy=auto"]) for p in paths]
-    for spec in sorted(specs, key=lambda s: s.design.speed):
+    specs = [(load_problem(p, ["injection.start_energy=auto"]), load_problem(p)) for p in paths]
+    for spec, in_file in sorted(specs, key=lambda s: s[0].design.speed):
         model = BipedModel(spec.params)
         t0 = time.perf_counter()
         best = design_gait(spec, model)
         wall = time.perf_counter() - t0
+        filed = GaitDesigner(model, in_file.design, in_file.integrator).design(
+            np.array(in_file.initial.q), np.array(in_file.initial.dq), in_file.injection)
+        kept = preferred([(score(best, model.R), best), (score(filed, model.R), filed)])
         scan = best.info["start_energy_scan"]
         done = [r["start_energy"] for r in scan if r["status"] == "heel_strike"]
         land = (float(np.array(model.swing_foot(best.heel_strike.q)).ravel()[0])
@@ -142,10 +146,13 @@ def _search_table(paths) -> tuple[list[list], list[dict]]:
                      f"{min(done):.2f}-{max(done):.2f}" if done else "none",
                      best.info["start_energy"],
                      best.repeatability_error(model.R) if best.completed else None,
-                     land, start_step, wall])
+                     land, start_step, wall, in_file.injection.start_energy,
+                     score(filed, model.R), "the file's" if kept is filed else "the search's"])
         records.append({**dict(zip(["case", "speed", "designs", "completing_start_energies",
                                     "best_start_energy", "repeatability_error",
-                                    "landing_x", "start_step", "wall_time_s"], rows[-1])),
+                                    "landing_x", "start_step", "wall_time_s",
+                                    "file_start_energy", "file_repeatability_error",
+                                    "preferred_by_the_goal"], rows[-1])),
                         "scan": scan})
     return rows, records
 
@@ -166,7 +173,12 @@ def _report_search(ctx: ReproduceContext) -> None:
              f"only start energies in {slow[3]} J complete a step there, and in that window "
              "the swing foot, tied to the torso by S4, comes down early; more start energy "
              "flings the swing leg up or leaves the look-ahead without an admissible "
-             "injection (the scan in the summary lists each candidate's outcome).")
+             "injection (the scan in the summary lists each candidate's outcome). The "
+             "problem files' start energies came from an earlier run of the search; the last "
+             "columns weigh each against this run's best by the search's own goal "
+             f"(repeatability, then the least input within {REPEATABILITY_TIE} rad).")
     rep.table(["case", "Vp [m/s]", "designs", "completing start energies [J]",
                "best start energy [J]", "repeatability [rad]", "landing x_e [m]",
-               "start posture's step [m]", "search wall time [s]"], search_rows)
+               "start posture's step [m]", "search wall time [s]",
+               "file's start energy [J]", "its repeatability [rad]", "preferred by the goal"],
+              search_rows)
