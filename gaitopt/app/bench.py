@@ -183,11 +183,12 @@ def _bench_design(row: _Rows, model, P) -> None:
     row(f"a step with given injections (replay, case 4, {len(gait.injections)} injections)",
         _median_time(lambda: fast.replay(q0, None, gait.injections), 5) * 1e3, "ms",
         _median_time(lambda: before.replay(q0, None, gait.injections), 3) * 1e3, "before the compiled DAE")
-    auto = replace(spec4, start_search=_start_search(spec4))
     from gaitopt.design.start_energy import default_workers
-    row(f"start-energy search, fewest (case 4, 13-point scan + halving rounds on "
-        f"{default_workers()} processes)", _median_time(lambda: design_gait(auto, model), 1),
-        "s", _median_time(lambda: design_gait(auto, model, workers=1), 1), "in one process")
+    for case, spec in (("case 4", spec4), ("case 2", spec2)):
+        auto = replace(spec, start_search=_start_search(spec))
+        row(f"start-energy search, fewest ({case}, 13-point scan + halving rounds on "
+            f"{default_workers()} processes)", _median_time(lambda: design_gait(auto, model), 1),
+            "s", _median_time(lambda: design_gait(auto, model, workers=1), 1), "in one process")
 
 
 def _start_search(spec):
