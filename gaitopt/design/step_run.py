@@ -67,7 +67,7 @@ class StepRun:
         q, dq = self.x[:5], self.x[5:]
         m_before = float(d._monitor(q, dq)[0][0])
         V_before = float(d._energy(q, dq)[0][0])
-        x = np.r_[q, dq + jump]
+        x = np.concatenate((q, dq + jump))
         self.injections.append(Injection(
             t=float(self.t), dV=float(d._energy(q, x[5:])[0][0]) - V_before,
             dq_jump=tuple(jump), kind=kind, monitor_before=m_before,
@@ -221,7 +221,7 @@ class StepRun:
         main = np.zeros(len(up), bool)
         main[k - 1::k] = up[k - 1::k]
         # lifted is updated at the outputs: it holds from the state after a lifted output
-        lifted = self.lifted | np.r_[False, np.logical_or.accumulate(main)[:-1]]
+        lifted = self.lifted | np.concatenate(([False], np.logical_or.accumulate(main)[:-1]))
         impasse, knee, ground = self.event_masks(es, lifted)
         idx = np.flatnonzero(impasse | knee | ground)
         return int(idx[0]) if idx.size else None
