@@ -44,6 +44,8 @@ DESIGN_SETS = [
     ("injection.energy=0", "injection.energy"),
     ("injection.max_injections=-1", "injection.max_injections"),
     ("injection.max_injections=2.5", "injection.max_injections"),
+    ("injection.lookahead_horizon=0", "injection.lookahead_horizon"),
+    ("injection.lookahead_horizon=\"long\"", "injection.lookahead_horizon"),
     ("integrator.abstol=0", "integrator.abstol"), ("integrator.reltol=-1e-9", "integrator.reltol"),
     ("integrator.output_step=0", "integrator.output_step"),
     ("integrator.max_time=0.001", "integrator.max_time"),

@@ -124,6 +124,38 @@ def test_the_last_injection_is_the_least_that_finishes_the_step(fast_case):
     assert not lookahead.acceptable(less)
 
 
+def test_a_shot_with_a_horizon_stops_there_and_is_shot_again_in_full(fast_case):
+    """Rule 3's horizon: the last injection of case 4 shot for 0.02 s of its 0.05+ s to
+    the heel strike stops at the horizon (status "horizon", not admissible anywhere); asked
+    again without one, the same energy is shot to its acceptable end."""
+    from gaitopt.design.step_run import StepRun
+    spec, model, designer, gait = fast_case
+    last = gait.injections[-1]
+    k = np.nonzero(gait.t == last.t)[0][0]
+    run = StepRun(designer, gait.q[k], gait.dq[k], spec.injection)
+    run.lifted = True
+    shooter = lookahead.Shooter(run)
+    cut = shooter.shoot(last.dV, 0.02)
+    assert gait.step_period - last.t > 0.05
+    assert cut.status == "horizon" and cut.t == pytest.approx(0.02, abs=1e-9)
+    assert cut.horizon == spec.integrator.max_time         # a kept branch would go on
+    done = shooter.shoot(last.dV)
+    assert lookahead.acceptable(done)
+    assert last.t + done.t == pytest.approx(gait.step_period, abs=1e-6)
+
+
+def test_the_default_horizon_cuts_no_shot_rule_3_could_take():
+    """Case 1 (the case with the most shots that fling the foot up) designs the same step,
+    bit for bit, with rule 3's horizon at its default and at 10 s (no horizon)."""
+    spec, model, designer = _case(1)
+    q0 = np.array(spec.initial.q)
+    default = designer.design(q0, None, spec.injection)
+    endless = designer.design(q0, None, replace(spec.injection, lookahead_horizon=10.0))
+    np.testing.assert_array_equal(default.t, endless.t)
+    np.testing.assert_array_equal(default.q, endless.q)
+    assert default.info["lookahead_shots"] == endless.info["lookahead_shots"]
+
+
 def test_look_ahead_never_accepts_an_inadmissible_heel_strike(monkeypatch):
     """With every impact declared non-physical, no branch is acceptable: the step must end
     without a heel strike, saying why."""

@@ -171,7 +171,8 @@ def _parse_injection(top: Table) -> tuple[InjectionPolicy, StartEnergySearch | N
     inj = top.sub("injection", ("policy", "start_energy", "monitor_threshold",
                                 "monitor_target", "energy", "max_injections",
                                 "lookahead_max_energy", "lookahead_count",
-                                "lookahead_max_shots", "start_energy_low", "start_energy_high",
+                                "lookahead_max_shots", "lookahead_horizon",
+                                "start_energy_low", "start_energy_high",
                                 "start_energy_count"))
     search = None
     start_energy = 8.0
@@ -196,7 +197,8 @@ def _parse_injection(top: Table) -> tuple[InjectionPolicy, StartEnergySearch | N
         max_injections=inj.integer("max_injections", 200),
         lookahead_max_energy=inj.number("lookahead_max_energy", 20.0),
         lookahead_count=inj.integer("lookahead_count", 12, minimum=2),
-        lookahead_max_shots=inj.integer("lookahead_max_shots", 300, minimum=1))
+        lookahead_max_shots=inj.integer("lookahead_max_shots", 300, minimum=1),
+        lookahead_horizon=inj.number("lookahead_horizon", 0.15, positive=True))
     return injection, search
 
 

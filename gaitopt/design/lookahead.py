@@ -23,7 +23,8 @@ The rules, at each impasse:
    ``REFINE_TOL``: the least input that ends the step with no further impasse.  (Behind
    the stance foot no shot of the four thesis cases ever reached an admissible heel
    strike, so none is tried there.)
-3. **Descend.** Otherwise take the largest ΔE whose arc ends at the next impasse with the
+3. **Descend.** Otherwise take the largest ΔE whose arc ends at the next impasse (within
+   ``lookahead_horizon`` of the injection; a shot is stopped there) with the
    swing foot ahead of where it is now and on or below the straight line from here to the
    landing point of a repeatable step (the mirror image of the start posture's swing
    foot).  A larger injection makes a longer arc but lifts the swing foot (the swing leg
@@ -74,8 +75,11 @@ class Shooter:
         self.shots: dict[float, StepRun] = {}
         self.foot = run.d._event_values(run.x)[:2]
 
-    def shoot(self, energy: float) -> StepRun:
-        if energy not in self.shots:
+    def shoot(self, energy: float, horizon: float | None = None) -> StepRun:
+        """The branch with the injection ``energy``, run to its end, or for at most
+        ``horizon`` seconds after the jump (then its status is "horizon")."""
+        known = self.shots.get(energy)
+        if known is None or (known.status == "horizon" and horizon is None):
             branch = self.run.branch(self.none)
             _count_shot(branch)
             branch.apply_jump(self.run.d._jump_for_energy(self.q, self.dq, energy, self.sign),
@@ -83,7 +87,15 @@ class Shooter:
             near = self._nearest_arc(energy)
             if near is not None:           # plan the first run from a shot of similar energy
                 branch.run_time = max(branch.run_time, 0.8 * near)
-            branch.advance_to_end()
+            if horizon is not None and branch.t + horizon < branch.horizon:
+                branch.horizon = branch.t + horizon
+                branch.advance_to_end()
+                branch.horizon = branch.s.max_time      # a kept branch goes on to the end
+                if branch.status == "max_time":
+                    branch.status = "horizon"
+                    branch.reason = f"no event within {horizon} s of the injection"
+            else:
+                branch.advance_to_end()
             self.shots[energy] = branch
         return self.shots[energy]
 
@@ -150,7 +162,7 @@ def _descend(sh: Shooter, start: float) -> tuple[StepRun, float] | None:
     def margin(energy: float) -> float | None:
         """How far below the line the arc of this energy ends (>= 0: admissible); None
         when it does not end at an impasse ahead of the foot's position now."""
-        b = sh.shoot(energy)
+        b = sh.shoot(energy, p.lookahead_horizon)
         if b.status != "impasse":
             return None
         x, y = (float(v) for v in d._event_values(b.x)[:2])

@@ -27,6 +27,10 @@ class InjectionPolicy:
             so) after this many shots; of the designs the four thesis start-energy searches
             try, those that complete need at most 247, a start energy that cannot complete
             would otherwise search on for a thousand or more.
+        lookahead_horizon: ``fewest``: rule 3 looks for the next impasse this long after
+            the injection [s], > 0; a shot that has none by then is not admissible (in the
+            four thesis cases' designs the longest arc to an impasse is 0.12 s, the
+            shortest that flings the foot up 0.33 s).
     """
 
     policy: str = "restore_monitor"
@@ -38,6 +42,7 @@ class InjectionPolicy:
     lookahead_max_energy: float = 20.0
     lookahead_count: int = 12
     lookahead_max_shots: int = 300
+    lookahead_horizon: float = 0.15
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
@@ -57,6 +62,9 @@ class InjectionPolicy:
                             key="injection.lookahead_max_energy")
         if not (isinstance(self.lookahead_count, int) and self.lookahead_count >= 2):
             raise SpecError("must be a whole number >= 2", key="injection.lookahead_count")
+        if not self.lookahead_horizon > 0:
+            raise SpecError(f"{self.lookahead_horizon} s is not allowed; must be > 0",
+                            key="injection.lookahead_horizon")
         if not (isinstance(self.lookahead_max_shots, int) and self.lookahead_max_shots >= 1):
             raise SpecError("must be a whole number >= 1", key="injection.lookahead_max_shots")
         if not (isinstance(self.max_injections, int) and self.max_injections >= 0):

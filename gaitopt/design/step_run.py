@@ -42,11 +42,11 @@ class StepRun:
         # the foot has lifted once it is this high: above its start and above the ground
         # (a foot that starts below the ground has not lifted until it is out of it)
         self.lift_level = max(self.foot0, 0.0) + self.s.lift_height
-        self.lifted = False
-        self.n_impasse = 0
+        self.lifted, self.n_impasse = False, 0
         self.m_last = designer._event_values(self.x)[3]
         self.run_length = 1                        # output intervals (fast=False)
         self.run_time = self.s.output_step         # seconds (fast)
+        self.horizon = self.s.max_time             # the run ends here at the latest [s]
 
     def record(self, t: float, x: np.ndarray) -> None:
         self.t, self.x = t, x
@@ -116,7 +116,7 @@ class StepRun:
     def advance_to_end(self) -> None:
         """Advance until heel strike or a stop (failures end the run with a reason)."""
         try:
-            while self.t < self.s.max_time - 1e-12:
+            while self.t < self.horizon - 1e-12:
                 if self.advance():
                     break
         except StepFailed as exc:
@@ -134,7 +134,7 @@ class StepRun:
         by interval."""
         s = self.s
         h = s.output_step
-        horizon = s.max_time
+        horizon = self.horizon
         if self.schedule:
             if self.schedule[0].t <= self.t + 1e-12:
                 inj = self.schedule.pop(0)
@@ -261,7 +261,7 @@ class StepRun:
     def advance_one(self, h: float | None = None) -> bool:
         """One output interval (or ``h``); True when the step has ended."""
         s = self.s
-        h = min(s.output_step if h is None else h, s.max_time - self.t)
+        h = min(s.output_step if h is None else h, self.horizon - self.t)
         try:
             x1 = self.d._integrate(self.x, h)
             e1, failed = self.d._event_values(x1), False
