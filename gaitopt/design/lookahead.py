@@ -84,9 +84,9 @@ class Shooter:
             _count_shot(branch)
             branch.apply_jump(self.run.d._jump_for_energy(self.q, self.dq, energy, self.sign),
                               "impasse")
-            near = self._nearest_arc(energy)
-            if near is not None:           # plan the first run from a shot of similar energy
-                branch.run_time = max(branch.run_time, 0.8 * near)
+            arc, between = self._predicted_arc(energy)
+            if arc is not None:            # plan the first run from shots of similar energy
+                branch.run_time = max(branch.run_time, (1.03 if between else 0.8) * arc)
             if horizon is not None and branch.t + horizon < branch.horizon:
                 branch.horizon = branch.t + horizon
                 branch.advance_to_end()
@@ -99,12 +99,20 @@ class Shooter:
             self.shots[energy] = branch
         return self.shots[energy]
 
-    def _nearest_arc(self, energy: float) -> float | None:
-        """How long the shot of the nearest energy (within a factor 1.5) ran to its impasse."""
-        arcs = [(abs(math.log(E / energy)), b.t - self.run.t) for E, b in self.shots.items()
-                if b.status == "impasse" and E > 0]
-        near = min(arcs, default=None)
-        return near[1] if near is not None and near[0] < math.log(1.5) else None
+    def _predicted_arc(self, energy: float) -> tuple[float | None, bool]:
+        """How long a shot of this energy will run to its impasse, and whether that is
+        interpolated: linearly between the nearest shots below and above that ended at
+        impasses (within a factor 1.5), else the nearest one's (or None)."""
+        arcs = sorted((E, b.t - self.run.t) for E, b in self.shots.items()
+                      if b.status == "impasse" and E > 0
+                      and abs(math.log(E / energy)) < math.log(1.5))
+        below = [a for a in arcs if a[0] < energy]
+        above = [a for a in arcs if a[0] > energy]
+        if below and above:
+            (E0, a0), (E1, a1) = below[-1], above[0]
+            return a0 + (a1 - a0) * (energy - E0) / (E1 - E0), True
+        near = min(arcs, key=lambda a: abs(math.log(a[0] / energy)), default=None)
+        return (near[1] if near is not None else None), False
 
 
 def _count_shot(branch: StepRun) -> None:
