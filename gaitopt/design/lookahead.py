@@ -67,8 +67,11 @@ class Shooter:
     """Shots from one impasse: ``shoot(ΔE)`` is the branch with that injection, run on to
     its end with no further injection (memoised)."""
 
-    def __init__(self, run: StepRun):
+    def __init__(self, run: StepRun, prior: dict[float, float] | None = None):
+        """``prior``: arcs (energy -> seconds to the next impasse) of the shots from the
+        impasse before, to plan first runs from until this impasse has its own."""
         self.run = run
+        self.prior = prior or {}
         self.q, self.dq = run.x[:5].copy(), run.x[5:].copy()
         self.sign = run.d._growth_sign(self.q, self.dq)
         self.none = replace(run.policy, policy="none")
@@ -84,9 +87,9 @@ class Shooter:
             _count_shot(branch)
             branch.apply_jump(self.run.d._jump_for_energy(self.q, self.dq, energy, self.sign),
                               "impasse")
-            arc, between = self._predicted_arc(energy)
-            if arc is not None:            # plan the first run from shots of similar energy
-                branch.run_time = max(branch.run_time, (1.03 if between else 0.8) * arc)
+            arc = self._predicted_arc(energy)
+            if arc is not None:            # the first run ends just past the impasse
+                branch.run_time = max(branch.run_time, 1.03 * arc)
             if horizon is not None and branch.t + horizon < branch.horizon:
                 branch.horizon = branch.t + horizon
                 branch.advance_to_end()
@@ -99,20 +102,28 @@ class Shooter:
             self.shots[energy] = branch
         return self.shots[energy]
 
-    def _predicted_arc(self, energy: float) -> tuple[float | None, bool]:
-        """How long a shot of this energy will run to its impasse, and whether that is
-        interpolated: linearly between the nearest shots below and above that ended at
-        impasses (within a factor 1.5), else the nearest one's (or None)."""
-        arcs = sorted((E, b.t - self.run.t) for E, b in self.shots.items()
-                      if b.status == "impasse" and E > 0
-                      and abs(math.log(E / energy)) < math.log(1.5))
-        below = [a for a in arcs if a[0] < energy]
-        above = [a for a in arcs if a[0] > energy]
+    def arcs(self) -> dict[float, float]:
+        """energy -> how long its shot ran to the next impasse (the shots that ended at one)."""
+        return {E: b.t - self.run.t for E, b in self.shots.items()
+                if b.status == "impasse" and E > 0}
+
+    def _predicted_arc(self, energy: float) -> float | None:
+        """How long a shot of this energy will run to its impasse: linear in energy between
+        the nearest shots below and above that ended at impasses (within a factor 1.5);
+        else the nearest one's (or the impasse before's) in proportion to the energy."""
+        def near(arcs: dict[float, float]) -> list[tuple[float, float]]:
+            return sorted((E, a) for E, a in arcs.items()
+                          if abs(math.log(E / energy)) < math.log(1.5))
+
+        own = near(self.arcs())
+        below = [a for a in own if a[0] < energy]
+        above = [a for a in own if a[0] > energy]
         if below and above:
             (E0, a0), (E1, a1) = below[-1], above[0]
-            return a0 + (a1 - a0) * (energy - E0) / (E1 - E0), True
-        near = min(arcs, key=lambda a: abs(math.log(a[0] / energy)), default=None)
-        return (near[1] if near is not None else None), False
+            return a0 + (a1 - a0) * (energy - E0) / (E1 - E0)
+        ref = min(own or near(self.prior), key=lambda a: abs(math.log(a[0] / energy)),
+                  default=None)
+        return ref[1] * energy / ref[0] if ref is not None else None
 
 
 def _count_shot(branch: StepRun) -> None:
@@ -259,8 +270,9 @@ def choose_injections(run: StepRun) -> list[StepRun]:
     leads on."""
     p = run.policy
     nodes, energy = [run], p.lookahead_max_energy / 16
+    prior: dict[float, float] = {}
     while _mid_step(nodes[-1]) < p.max_injections:
-        sh = Shooter(nodes[-1])
+        sh = Shooter(nodes[-1], prior)
         done = _finish(sh)
         if done is not None:
             return nodes[1:] + [done]
@@ -268,7 +280,7 @@ def choose_injections(run: StepRun) -> list[StepRun]:
         if nxt is None:
             break
         nodes.append(nxt[0])
-        energy = nxt[1]
+        energy, prior = nxt[1], sh.arcs()
     stuck_at = nodes[-1].t
     # rule 4: the latest impasse from which hugging succeeds (bisection; the first impasse
     # is tried last, since hugging from there is the restore_monitor policy itself)
