@@ -225,9 +225,10 @@ def _boundary(margin, lo: float, hi: float) -> float:
     return crossing_bracket(g, lo, hi, g(lo), width * lo)[0]
 
 
-def _hug(run: StepRun) -> StepRun | None:
+def _hug(run: StepRun, arc: float | None = None) -> StepRun | None:
     """Rule 4's jump (``restore_monitor``), shot to its end; None unless the branch ends at
-    an impasse or in an acceptable heel strike."""
+    an impasse or in an acceptable heel strike.  ``arc``: the predicted time to the next
+    impasse, for the first run."""
     d, p = run.d, run.policy
     try:
         jump = d._injection(run.x[:5], run.x[5:], replace(p, policy="restore_monitor"),
@@ -237,6 +238,8 @@ def _hug(run: StepRun) -> StepRun | None:
     branch = run.branch(replace(p, policy="none"))
     _count_shot(branch)
     branch.apply_jump(jump, "impasse")
+    if arc is not None:
+        branch.run_time = max(branch.run_time, 1.03 * arc)
     branch.advance_to_end()
     return branch if branch.status == "impasse" or acceptable(branch) else None
 
@@ -249,13 +252,15 @@ def _hug_to_end(here: StepRun) -> list[StepRun] | None:
     """Rules 2 and 4 from ``here`` on: the branches to an acceptable heel strike, or None
     when the hug is stuck or needs more than ``max_injections``."""
     chain: list[StepRun] = []
+    arcs: list[float] = []     # the hugs' arcs so far: each grows by about the same ratio
     while _mid_step(here) < here.policy.max_injections:
         done = _finish(Shooter(here))
         if done is not None:
             return chain + [done]
-        nxt = _hug(here)
+        nxt = _hug(here, arcs[-1] * arcs[-1] / arcs[-2] if len(arcs) > 1 else None)
         if nxt is None:
             return None
+        arcs.append(nxt.t - here.t)
         chain.append(nxt)
         if acceptable(nxt):
             return chain
