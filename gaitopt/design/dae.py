@@ -33,11 +33,8 @@ singularity measure can choose the amount.
 """
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
-import os
-import sys
 import time
 from typing import Sequence
 
@@ -45,6 +42,7 @@ import casadi as ca
 import numpy as np
 
 from gaitopt.core.errors import interrupted, interrupts_recorded
+from gaitopt.core.quiet import stderr_silenced
 from gaitopt.core.gait import Gait, HeelStrike, Injection
 from gaitopt.core import codegen
 from gaitopt.design.compiled import design_functions
@@ -60,29 +58,6 @@ from gaitopt.design.step_run import StepFailed, StepRun
 log = logging.getLogger(__name__)
 
 SUB_OUTPUTS = 8     # event checks per output interval (fast implementation)
-
-@contextlib.contextmanager
-def _sundials_quiet():
-    """Silence standard error while IDAS runs: SUNDIALS prints every (expected) failure
-    while an impasse is bracketed; gaitopt reports the outcome itself.  Both file
-    descriptor 2 and Python's ``sys.stderr`` (where CasADi's messages go when it is not
-    fd 2: pytest, notebooks) are silenced."""
-    with open(os.devnull, "w") as sink, contextlib.redirect_stderr(sink):
-        try:
-            sys.__stderr__.flush()
-            saved = os.dup(2)
-        except (OSError, ValueError, AttributeError):
-            yield
-            return
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        try:
-            os.dup2(devnull, 2)
-            yield
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            os.close(devnull)
-
 
 class GaitDesigner:
     """Designs one step from the constraint functions; build once, call :meth:`design` often."""
@@ -242,12 +217,9 @@ class GaitDesigner:
         time derivative) move it onto the root, within ``event_tol`` on its far side
         (g >= 0).  None when IDAS fails: the caller locates by runs alone."""
         tol = self.settings.event_tol
-        fa, fb = (self._flow(x) for x in (xa, xb))
-        g_a = g(xa)
-        if not g_a < 0:
-            return 0.0, xa.copy()
-        t = first_crossing(lambda tau: g(self._hermite_state(xa, xb, fa, fb, h, tau)), h, g_a,
-                           tol)
+        t, x_h = self._hermite_root(xa, xb, h, g)
+        if t == 0.0:
+            return t, x_h
         try:
             x = self._integrate(xa, t)
         except StepFailed:
@@ -262,6 +234,19 @@ class GaitDesigner:
                 return t + delta, xd
             delta += -gd / self._rate(g, xd) + 0.25 * tol
         return None
+
+    def _hermite_root(self, xa: np.ndarray, xb: np.ndarray, h: float,
+                      g) -> tuple[float, np.ndarray]:
+        """The first root of g (g(xa) < 0 <= g(xb); else 0) on the cubic Hermite
+        interpolant of two states of one IDAS run h apart, and the interpolated state
+        there: within about 1e-8 s and 1e-8 of the solution's (see :meth:`_locate_between`)."""
+        fa, fb = (self._flow(x) for x in (xa, xb))
+        g_a = g(xa)
+        if not g_a < 0:
+            return 0.0, xa.copy()
+        t = first_crossing(lambda tau: g(self._hermite_state(xa, xb, fa, fb, h, tau)), h, g_a,
+                           self.settings.event_tol)
+        return t, self._hermite_state(xa, xb, fa, fb, h, t)
 
     def _flow(self, x: np.ndarray) -> np.ndarray:
         """dx/dt = (dq, ddq) of the DAE at a state."""
@@ -332,14 +317,14 @@ class GaitDesigner:
     def design(self, q0, dq0=None, policy: InjectionPolicy | None = None) -> Gait:
         """Integrate one step from (q0, dq0) until heel strike or a stop; never raises for
         a step that cannot be completed (the Gait's status and reason say why)."""
-        with _sundials_quiet(), interrupts_recorded():
+        with stderr_silenced(), interrupts_recorded():
             return self._design(q0, dq0, policy)
 
     def replay(self, q0, dq0, injections: Sequence[Injection]) -> Gait:
         """Integrate one step from (q0, dq0) with the given injections (each velocity jump
         applied at its time; no impasse is located, no policy chooses) until heel strike or
         a stop: a designed step's schedule run again, or one from elsewhere."""
-        with _sundials_quiet(), interrupts_recorded():
+        with stderr_silenced(), interrupts_recorded():
             return self._design(q0, dq0, InjectionPolicy(policy="none", monitor_threshold=1e-3,
                                                          monitor_target=2e-3),
                                 schedule=sorted(injections, key=lambda i: i.t))
