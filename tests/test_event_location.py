@@ -159,3 +159,29 @@ def test_the_goal_prefers_less_input_within_the_tie_and_better_repeatability_bey
     assert preferred([(0.010, a), (0.0085, c), (float("inf"), b)]) is c
     long, short = design(1.0, 0.5), design(1.0, 0.2)
     assert preferred([(float("inf"), short), (float("inf"), long)]) is long
+
+
+def test_a_pending_impasse_settles_where_the_precise_location_puts_it(case4):
+    """A look-ahead shot (lazy) that ends at an impasse leaves it at the Hermite root,
+    within 1e-7 s and 1e-6 of the solution's; settled (as when it is kept), it is the
+    same point, to the last bit, as the same shot located precisely from the start."""
+    from gaitopt.design import lookahead
+    from gaitopt.design.step_run import StepRun
+    spec, model, designer, gait = case4
+    first = next(i for i in gait.injections if i.kind == "impasse")
+    k = np.nonzero(gait.t == first.t)[0][0]
+    run = StepRun(designer, gait.q[k], gait.dq[k], spec.injection)
+    shooter = lookahead.Shooter(run)
+    lazy = shooter.shoot(first.dV)
+    assert lazy.status == "impasse" and lazy.pending is not None
+    precise = run.branch(shooter.none)                 # the same shot, located at once
+    precise.apply_jump(designer._jump_for_energy(shooter.q, shooter.dq, first.dV,
+                                                 shooter.sign), "impasse")
+    precise.advance_to_end()
+    assert precise.status == "impasse" and precise.pending is None
+    assert lazy.t == pytest.approx(precise.t, abs=1e-7)
+    np.testing.assert_allclose(lazy.x, precise.x, atol=1e-6)
+    child = lazy.branch(shooter.none)                  # branching from it settles it
+    assert lazy.pending is None and (lazy.t, lazy.ts[-1]) == (precise.t, precise.t)
+    np.testing.assert_array_equal(lazy.x, precise.x)
+    np.testing.assert_array_equal(child.xs[-1], precise.xs[-1])

@@ -70,6 +70,7 @@ class Shooter:
     def __init__(self, run: StepRun, prior: dict[float, float] | None = None):
         """``prior``: arcs (energy -> seconds to the next impasse) of the shots from the
         impasse before, to plan first runs from until this impasse has its own."""
+        run.settle()
         self.run = run
         self.prior = prior or {}
         self.q, self.dq = run.x[:5].copy(), run.x[5:].copy()
@@ -84,6 +85,7 @@ class Shooter:
         known = self.shots.get(energy)
         if known is None or (known.status == "horizon" and horizon is None):
             branch = self.run.branch(self.none)
+            branch.lazy = True               # its impasse is located when it is kept
             _count_shot(branch)
             branch.apply_jump(self.run.d._jump_for_energy(self.q, self.dq, energy, self.sign),
                               "impasse")
@@ -230,12 +232,14 @@ def _hug(run: StepRun, arc: float | None = None) -> StepRun | None:
     an impasse or in an acceptable heel strike.  ``arc``: the predicted time to the next
     impasse, for the first run."""
     d, p = run.d, run.policy
+    run.settle()
     try:
         jump = d._injection(run.x[:5], run.x[5:], replace(p, policy="restore_monitor"),
                             "impasse")
     except StepFailed:
         return None
     branch = run.branch(replace(p, policy="none"))
+    branch.lazy = True
     _count_shot(branch)
     branch.apply_jump(jump, "impasse")
     if arc is not None:

@@ -18,13 +18,10 @@ import math
 import numpy as np
 
 from gaitopt.core.gait import HeelStrike, Injection
+from gaitopt.design.step_events import StepEvents, StepFailed
 
 
-class StepFailed(Exception):
-    """IDAS or an injection failed."""
-
-
-class StepRun:
+class StepRun(StepEvents):
     """The mutable state of one designed step; :meth:`run` drives it to its end."""
 
     def __init__(self, designer, q0: np.ndarray, dq0: np.ndarray, policy, schedule=None):
@@ -47,6 +44,7 @@ class StepRun:
         self.run_length = 1                        # output intervals (fast=False)
         self.run_time = self.s.output_step         # seconds (fast)
         self.horizon = self.s.max_time             # the run ends here at the latest [s]
+        self.lazy, self.pending = False, None       # see gaitopt.design.step_events
 
     def record(self, t: float, x: np.ndarray) -> None:
         self.t, self.x = t, x
@@ -83,7 +81,8 @@ class StepRun:
 
     def branch(self, policy) -> "StepRun":
         """A copy of this run from where it stands, to be advanced with ``policy`` (the
-        look-ahead's shots); this run is not changed."""
+        look-ahead's shots); this run is not changed (but settled)."""
+        self.settle()
         other = copy.copy(self)
         other.ts, other.xs, other.injections = list(self.ts), list(self.xs), list(self.injections)
         other.schedule = list(self.schedule)
@@ -93,9 +92,10 @@ class StepRun:
 
     def adopt(self, other: "StepRun") -> None:
         """Continue as ``other`` (a branch of this run), keeping this run's policy."""
-        policy = self.policy
+        other.settle()
+        policy, lazy = self.policy, self.lazy
         self.__dict__.update(other.__dict__)
-        self.policy = policy
+        self.policy, self.lazy = policy, lazy
 
     # ------------------------------------------------------------------ run
     def run(self) -> None:
@@ -320,81 +320,3 @@ class StepRun:
                 f"swing foot rose above {s.max_foot_height} m at t = {self.t:.4f} s: the "
                 "injections fling the swing leg up instead of carrying it over"))
         return False
-
-    def event(self, candidates: list[str], h: float, x_end: np.ndarray | None = None) -> bool:
-        """Locate the earliest candidate event on this interval and handle it; with
-        ``x_end`` (the interval's end state from the same IDAS run) on the interpolant
-        between the two states, else by IDAS runs."""
-        d, s, thr = self.d, self.s, self.policy.monitor_threshold
-        funcs = {"impasse": lambda xx: thr - abs(d._event_values(xx)[3]),
-                 "knee": lambda xx: -d._event_values(xx)[2],
-                 "ground": lambda xx: -d._event_values(xx)[1]}
-        tols = {"impasse": s.impasse_tol * thr}
-        found = None
-        if x_end is not None:
-            found = [(d._locate_between(self.x, x_end, h, funcs[c]), c) for c in candidates]
-            found = None if any(r is None for r, _ in found) else min(
-                ((r[0], c, r[1]) for r, c in found), key=lambda v: v[0])
-        if found is not None:
-            h_ev, kind, x_ev = found
-        else:
-            if x_end is not None:
-                d._seed(self.x, h, x_end)
-            h_ev, kind = sorted((d._locate(self.x, h, funcs[c], tols.get(c, 0.0)), c)
-                                for c in candidates)[0]
-            try:
-                x_ev = d._integrate(self.x, h_ev)
-            except StepFailed as exc:
-                return self.stop("integrator_failure",
-                                 f"IDAS failed at t = {self.t:.6f} s: {exc}")
-        e_ev = d._event_values(x_ev)
-        if kind == "impasse" and abs(e_ev[3]) > 2 * thr:
-            return self.stop("integrator_failure",
-                             f"IDAS failed at t = {self.t + h_ev:.6f} s away from an impasse "
-                             f"(|m| = {abs(e_ev[3]):.3f})")
-        self.record(self.t + h_ev, x_ev)
-        if kind == "knee":
-            return self.stop("knee_hyperextension",
-                             f"swing knee bent backward (q4 < 0) at t = {self.t:.4f} s")
-        if kind == "ground":
-            return self.ground(e_ev)
-        return self.impasse(e_ev)
-
-    def ground(self, e: np.ndarray) -> bool:
-        """The swing foot on the ground: a heel strike only ahead of the stance foot."""
-        if not self.lifted:
-            return self.stop("foot_never_lifts", f"swing foot went into the ground at "
-                             f"t = {self.t:.4f} s before lifting")
-        if e[0] <= 0:
-            return self.stop("foot_scuff", f"swing foot touched the ground behind the stance "
-                             f"foot (x_e = {e[0]:.3f} m) at t = {self.t:.4f} s")
-        self.heel = self.d._heel_strike(self.t, self.x)
-        return self.stop("heel_strike", f"heel strike at t = {self.t:.6f} s, x_e = {e[0]:.4f} m")
-
-    def impasse(self, e: np.ndarray) -> bool:
-        """An impasse point: report it (policy none) or inject energy."""
-        p, s = self.policy, self.s
-        if p.policy == "none":
-            return self.stop("impasse", (
-                f"impasse point at t = {self.t:.6f} s (|m| = {abs(e[3]):.3g}); the "
-                "constant-energy solution ceases to exist; energy must be put in"))
-        self.n_impasse += 1
-        if self.n_impasse > p.max_injections:
-            return self.stop("too_many_injections", f"more than {p.max_injections} impasse "
-                             f"points by t = {self.t:.4f} s")
-        if p.policy == "fewest":
-            return self.look_ahead()
-        self.inject("impasse")
-        if sum(i.dV for i in self.injections) > s.max_energy_input:
-            return self.stop("energy_limit", f"injected energy exceeded {s.max_energy_input} J "
-                             f"by t = {self.t:.4f} s")
-        return False
-
-    def look_ahead(self) -> bool:
-        """``fewest``: from this impasse on, the injections are chosen by shooting the rest
-        of the step (:func:`gaitopt.design.lookahead.choose_injections`)."""
-        from gaitopt.design.lookahead import choose_injections
-        chain = choose_injections(self)
-        self.adopt(chain[-1])
-        self.n_impasse = sum(1 for i in self.injections if i.kind == "impasse")
-        return True
