@@ -86,7 +86,7 @@ MUTANTS: tuple[Mutant, ...] = (
            "u = (-sign * a + math.sqrt(max(a * a + 2 * b * energy, 0.0))) / b",
            "u = (-sign * a + math.sqrt(max(a * a + b * energy, 0.0))) / b", DESIGN,
            "issue #18: ΔV checked with the same energy function that made it"),
-    Mutant("heel_strike_behind_accepted", "gaitopt/design/step_run.py",
+    Mutant("heel_strike_behind_accepted", "gaitopt/design/step_events.py",
            "        if e[0] <= 0:\n", "        if e[0] <= -1.0:\n", DESIGN),
     Mutant("lookahead_accepts_unphysical", "gaitopt/design/lookahead.py",
            'return run.status == "heel_strike" and run.heel is not None and run.heel.physical',
