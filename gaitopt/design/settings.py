@@ -29,8 +29,8 @@ class InjectionPolicy:
             would otherwise search on for a thousand or more.
         lookahead_horizon: ``fewest``: rule 3 looks for the next impasse this long after
             the injection [s], > 0; a shot that has none by then is not admissible (in the
-            four thesis cases' designs the longest arc to an impasse is 0.12 s, the
-            shortest that flings the foot up 0.33 s).
+            104 designs of the four thesis cases and their searches the longest arc to an
+            impasse is 0.12 s, the shortest that flings the foot up 0.32 s).
     """
 
     policy: str = "restore_monitor"
