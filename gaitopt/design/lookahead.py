@@ -56,6 +56,7 @@ from gaitopt.design.step_run import StepFailed, StepRun
 REFINE_TOL = 0.01           # relative bracket width of the bisection (rule 2)
 BOUNDARY_ITERATIONS = 6     # bisection steps to the largest admissible energy (rule 3)
 BRACKET_FACTOR = 1.5        # bracketing steps of rule 3's search
+FIRST_RUN_PAST = 1.03       # a shot's first run: this much past its predicted impasse
 
 
 def acceptable(run: StepRun) -> bool:
@@ -91,7 +92,7 @@ class Shooter:
                               "impasse")
             arc = self._predicted_arc(energy)
             if arc is not None:            # the first run ends just past the impasse
-                branch.run_time = max(branch.run_time, 1.03 * arc)
+                branch.run_time = max(branch.run_time, FIRST_RUN_PAST * arc)
             if horizon is not None and branch.t + horizon < branch.horizon:
                 branch.horizon = branch.t + horizon
                 branch.advance_to_end()
@@ -243,7 +244,7 @@ def _hug(run: StepRun, arc: float | None = None) -> StepRun | None:
     _count_shot(branch)
     branch.apply_jump(jump, "impasse")
     if arc is not None:
-        branch.run_time = max(branch.run_time, 1.03 * arc)
+        branch.run_time = max(branch.run_time, FIRST_RUN_PAST * arc)
     branch.advance_to_end()
     return branch if branch.status == "impasse" or acceptable(branch) else None
 
