@@ -45,7 +45,7 @@ def design_stage(ctx: ReproduceContext) -> None:
         ["case", "speed", "policy", "mid_step_injections", "energy_input_start",
          "energy_input_mid_step", "repeatability_error", "step_period", "wall_time_s"], r))
         for r in policies]
-    _report_search(ctx)
+    _report_search(ctx, designed)
     rep.table(["case", "Vp [m/s]", "status", "step period [s]", "start input [J]",
                "mid-step input [J]", "total input [J]", "repeatability error [rad]"],
               [[r["problem"], r["speed"], r["status"], r["step_period"], r["energy_input_start"],
@@ -118,24 +118,22 @@ def _policy_table(specs, designed) -> list[list]:
     return rows
 
 
-def _search_table(paths) -> tuple[list[list], list[dict]]:
+def _search_table(paths, designed) -> tuple[list[list], list[dict]]:
     """Per case: the start-energy search with the file's policy over the file's range (its
     ``start_energy = "auto"``) — how many designs, which start energies complete a step at
     all, the best and its repeatability, and where that step's swing foot lands against
     the start posture's step (the repeatability's limit: a step that lands short cannot
-    repeat the posture)."""
+    repeat the posture); beside it the file's own design (``designed``, in order of speed,
+    as the design stage made them) weighed by the search's goal."""
     import time
-    from gaitopt.design.dae import GaitDesigner
     from gaitopt.model.biped import BipedModel
     rows, records = [], []
     specs = [(load_problem(p, ["injection.start_energy=auto"]), load_problem(p)) for p in paths]
-    for spec, in_file in sorted(specs, key=lambda s: s[0].design.speed):
+    for (spec, in_file), filed in zip(sorted(specs, key=lambda s: s[0].design.speed), designed):
         model = BipedModel(spec.params)
         t0 = time.perf_counter()
         best = design_gait(spec, model)
         wall = time.perf_counter() - t0
-        filed = GaitDesigner(model, in_file.design, in_file.integrator).design(
-            np.array(in_file.initial.q), np.array(in_file.initial.dq), in_file.injection)
         kept = preferred([(score(best, model.R), best), (score(filed, model.R), filed)])
         scan = best.info["start_energy_scan"]
         done = [r["start_energy"] for r in scan if r["status"] == "heel_strike"]
@@ -157,11 +155,11 @@ def _search_table(paths) -> tuple[list[list], list[dict]]:
     return rows, records
 
 
-def _report_search(ctx: ReproduceContext) -> None:
+def _report_search(ctx: ReproduceContext, designed) -> None:
     """The start-energy search of each thesis case, and why the slow case repeats worst."""
     rep = ctx.report
     paths = [ctx.problems / f"thesis-case{k}.toml" for k in (1, 2, 3, 4)]
-    search_rows, ctx.summary["design_start_search"] = _search_table(paths)
+    search_rows, ctx.summary["design_start_search"] = _search_table(paths, designed)
     slow = search_rows[0]
     rep.para("The start-energy search of each case (its file's range and grid, then up to "
              "six rounds that halve the bracket of the best design, two designs a round; "
