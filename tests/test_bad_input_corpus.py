@@ -67,6 +67,24 @@ def test_bad_design_overrides(setting, key, tmp_path, capsys):
            "thesis-case4", key)
 
 
+SEARCH_SETS = [
+    ("injection.start_energy_count=1", "injection.start_energy_count"),
+    ("injection.start_energy_count=2.5", "injection.start_energy_count"),
+    ("injection.start_energy_low=-1", "injection.start_energy_low"),
+    ("injection.start_energy_high=1.0", "injection.start_energy_high"),
+    ("injection.start_energy_rounds=-1", "injection.start_energy_rounds"),
+    ("injection.start_energy_rounds=1.5", "injection.start_energy_rounds"),
+    ("injection.start_energy_rounds=\"many\"", "injection.start_energy_rounds"),
+]
+
+
+@pytest.mark.parametrize("setting,key", SEARCH_SETS, ids=[k for k, _ in SEARCH_SETS])
+def test_bad_start_energy_search_overrides(setting, key, tmp_path, capsys):
+    out = tmp_path / "o"
+    _check(["design", CASE4, "--set", "injection.start_energy=auto", "--set", setting,
+            "--out", str(out), "-q"], out, capsys, "thesis-case4", key)
+
+
 NLP_SETS = [
     ("nlp.intervals=1", "nlp.intervals"), ("nlp.intervals=1000000", "nlp.intervals"),
     ("nlp.intervals=12.5", "nlp.intervals"), ("nlp.scheme=\"euler\"", "nlp.scheme"),

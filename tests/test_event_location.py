@@ -114,6 +114,27 @@ def test_the_scan_on_two_processes_designs_what_one_process_designs():
     np.testing.assert_array_equal(two.q, one.q)
 
 
+def test_start_energy_rounds_sets_how_far_the_search_refines():
+    """``start_energy_rounds = 0`` keeps the best of the scan (its designs only); one round
+    adds at most two designs, the midpoints beside the scan's best, and the scan's
+    designs are the same either way."""
+    sets = ["injection.start_energy=auto", "injection.start_energy_low=8.0",
+            "injection.start_energy_high=9.0", "injection.start_energy_count=3"]
+    spec0 = load_problem(PROBLEMS / "thesis-case4.toml", sets + ["injection.start_energy_rounds=0"])
+    spec1 = load_problem(PROBLEMS / "thesis-case4.toml", sets + ["injection.start_energy_rounds=1"])
+    assert load_problem(PROBLEMS / "thesis-case4.toml", sets).start_search.rounds == REFINE_ROUNDS
+    model = BipedModel(spec0.params)
+    scan = design_gait(spec0, model, workers=1).info["start_energy_scan"]
+    assert [r["start_energy"] for r in scan] == [8.0, 8.5, 9.0]
+    one = design_gait(spec1, model, workers=1).info["start_energy_scan"]
+    added = [r for r in one if r["start_energy"] not in (8.0, 8.5, 9.0)]
+    assert 1 <= len(added) <= 2 and len(one) == 3 + len(added)
+    best = min(scan, key=lambda r: (r["repeatability_error"] if r["status"] == "heel_strike"
+                                    else float("inf")))["start_energy"]
+    assert all(abs(r["start_energy"] - best) == pytest.approx(0.25) for r in added)
+    assert [r for r in one if r["start_energy"] in (8.0, 8.5, 9.0)] == scan
+
+
 def test_a_refinement_round_halves_the_intervals_beside_the_best():
     """Midpoints of the intervals next to the least score; one at an end of the samples;
     none where the interval is already within the tolerance; a tie goes to the lower

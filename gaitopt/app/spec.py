@@ -16,6 +16,7 @@ from gaitopt.app import io
 from gaitopt.core.errors import SpecError
 from gaitopt.core.tables import Table, apply_overrides, read_toml
 from gaitopt.design.constraint_functions import GaitDesign
+from gaitopt.design.start_energy import REFINE_ROUNDS
 from gaitopt.model.biped import THESIS_INITIAL_POSTURE
 from gaitopt.model.params import BipedParams
 from gaitopt.nlp.spec import NLPSpec, parse_nlp_section, parse_sweep_section
@@ -34,12 +35,15 @@ class InitialState:
 
 @dataclass(frozen=True)
 class StartEnergySearch:
-    """``start_energy = "auto"``: scan start energies [J] and keep the heel-strike design
-    with the smallest repeatability error (the thesis's trial and error, automated)."""
+    """``start_energy = "auto"``: scan ``count`` start energies in [``low``, ``high``] [J],
+    refine for up to ``rounds`` rounds around the best, and keep the heel-strike design
+    the goal prefers (the thesis's trial and error, automated; see
+    :func:`gaitopt.design.start_energy.design_gait`)."""
 
     low: float = 2.0
     high: float = 16.0
     count: int = 15
+    rounds: int = REFINE_ROUNDS     # refinement rounds after the scan (two designs each)
 
 
 @dataclass(frozen=True)
@@ -173,14 +177,15 @@ def _parse_injection(top: Table) -> tuple[InjectionPolicy, StartEnergySearch | N
                                 "lookahead_max_energy", "lookahead_count",
                                 "lookahead_max_shots", "lookahead_horizon",
                                 "start_energy_low", "start_energy_high",
-                                "start_energy_count"))
+                                "start_energy_count", "start_energy_rounds"))
     search = None
     start_energy = 8.0
     if inj.has("start_energy") and inj.data["start_energy"] == "auto":
         search = StartEnergySearch(
             low=inj.number("start_energy_low", 2.0, positive=True),
             high=inj.number("start_energy_high", 16.0, positive=True),
-            count=inj.integer("start_energy_count", 15, minimum=2))
+            count=inj.integer("start_energy_count", 15, minimum=2),
+            rounds=inj.integer("start_energy_rounds", REFINE_ROUNDS, minimum=0))
         if not search.high > search.low:
             raise SpecError("must be > start_energy_low", key="injection.start_energy_high")
     else:

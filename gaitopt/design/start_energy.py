@@ -29,7 +29,7 @@ class DesignProblem(Protocol):
     integrator: IntegratorSettings
     injection: InjectionPolicy
     initial: Any                     # .q, .dq: the start posture [rad] and rates [rad/s]
-    start_search: Any                # .low, .high [J], .count, or None
+    start_search: Any                # .low, .high [J], .count, .rounds, or None
 
 
 def score(gait: Gait, relabel: np.ndarray) -> float:
@@ -115,9 +115,12 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
     """Design one step for a ``design`` problem.
 
     With ``injection.start_energy = "auto"`` the start energy is scanned over
-    ``[start_energy_low, start_energy_high]``, then refined for up to ``REFINE_ROUNDS``
-    rounds of :func:`refinement_points` around the best acceptable design (a bracket
-    halved each round, to ``START_ENERGY_TOL`` of the range).  The acceptable step (heel
+    ``[start_energy_low, start_energy_high]``, then refined for up to
+    ``start_energy_rounds`` (by default ``REFINE_ROUNDS``) rounds of
+    :func:`refinement_points` around the best acceptable design (a bracket halved each
+    round, to ``START_ENERGY_TOL`` of the range).  Fewer rounds are a faster search that
+    stops on a coarser bracket (README.md's Speed section has the trade for the thesis
+    cases).  The acceptable step (heel
     strike, physical impact, no knee hyperextension) with the smallest repeatability error
     is kept (among those within ``REPEATABILITY_TIE`` of the best, the one with the least
     total input); its ``info["start_energy_scan"]`` lists every candidate.  The designs
@@ -150,7 +153,7 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
                   default_workers() if workers is None else workers) as designs:
         for E0, gait in zip(energies, designs(energies)):
             record(E0, gait)
-        for _ in range(REFINE_ROUNDS):
+        for _ in range(s.rounds):
             scores = {E0: sc for E0, (sc, _) in cache.items()}
             if not np.isfinite(min(scores.values())):
                 break                      # nothing acceptable to refine
