@@ -10,7 +10,8 @@ from gaitopt.app.report import verdict
 from gaitopt.app.reproduce.context import ReproduceContext
 from gaitopt.app.spec import load_problem
 from gaitopt.app.workflows import run_energy_comparison
-from gaitopt.design.start_energy import REPEATABILITY_TIE, design_gait, preferred, score
+from gaitopt.design.start_energy import (REFINE_ROUNDS, REPEATABILITY_TIE, design_gait, preferred,
+                                         score)
 
 THESIS_END_POSTURE = [-0.114, 0.172, -0.286, -0.141, 0.100]
 
@@ -162,8 +163,8 @@ def _report_search(ctx: ReproduceContext, designed) -> None:
     search_rows, ctx.summary["design_start_search"] = _search_table(paths, designed)
     slow = search_rows[0]
     rep.para("The start-energy search of each case (its file's range and grid, then up to "
-             "six rounds that halve the bracket of the best design, two designs a round; "
-             "all on two processes): the "
+             f"{REFINE_ROUNDS} rounds (`start_energy_rounds`) that halve the bracket of the "
+             "best design, two designs a round; all on two processes): the "
              "start energies that complete a step at all, the best, and where its swing "
              "foot lands beside the start posture's step. At the slowest speed the best "
              f"design repeats its posture only to {slow[5]:.3f} rad because its step lands "
