@@ -57,17 +57,7 @@ DESIGN_SETS = [
     ("params.d=[0.5, 0.2, 0.2, 0.2, 0.1]", "params.d"), ("params.size=1", "params.size"),
     ("problem.kind=\"dance\"", "problem.kind"), ("problem.owner=\"me\"", "problem.owner"),
     ("nonsense.key=1", "nonsense"),
-]
-
-
-@pytest.mark.parametrize("setting,key", DESIGN_SETS, ids=[k for k, _ in DESIGN_SETS])
-def test_bad_design_overrides(setting, key, tmp_path, capsys):
-    out = tmp_path / "o"
-    _check(["design", CASE4, "--set", setting, "--out", str(out), "-q"], out, capsys,
-           "thesis-case4", key)
-
-
-SEARCH_SETS = [
+] + [(("injection.start_energy=auto", setting), key) for setting, key in [
     ("injection.start_energy_count=1", "injection.start_energy_count"),
     ("injection.start_energy_count=2.5", "injection.start_energy_count"),
     ("injection.start_energy_low=-1", "injection.start_energy_low"),
@@ -75,14 +65,15 @@ SEARCH_SETS = [
     ("injection.start_energy_rounds=-1", "injection.start_energy_rounds"),
     ("injection.start_energy_rounds=1.5", "injection.start_energy_rounds"),
     ("injection.start_energy_rounds=\"many\"", "injection.start_energy_rounds"),
-]
+]]    # the search's keys, read with start_energy = "auto"
 
 
-@pytest.mark.parametrize("setting,key", SEARCH_SETS, ids=[k for k, _ in SEARCH_SETS])
-def test_bad_start_energy_search_overrides(setting, key, tmp_path, capsys):
+@pytest.mark.parametrize("setting,key", DESIGN_SETS,
+                         ids=[s if isinstance(s, str) else s[-1] for s, _ in DESIGN_SETS])
+def test_bad_design_overrides(setting, key, tmp_path, capsys):
     out = tmp_path / "o"
-    _check(["design", CASE4, "--set", "injection.start_energy=auto", "--set", setting,
-            "--out", str(out), "-q"], out, capsys, "thesis-case4", key)
+    sets = [a for s in ([setting] if isinstance(setting, str) else setting) for a in ("--set", s)]
+    _check(["design", CASE4, *sets, "--out", str(out), "-q"], out, capsys, "thesis-case4", key)
 
 
 NLP_SETS = [
