@@ -120,10 +120,10 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
     :func:`refinement_points` around the best acceptable design (a bracket halved each
     round, to ``START_ENERGY_TOL`` of the range).  Fewer rounds are a faster search that
     stops on a coarser bracket (README.md's Speed section has the trade for the thesis
-    cases).  The acceptable step (heel
-    strike, physical impact, no knee hyperextension) with the smallest repeatability error
-    is kept (among those within ``REPEATABILITY_TIE`` of the best, the one with the least
-    total input); its ``info["start_energy_scan"]`` lists every candidate.  The designs
+    cases).  The acceptable step (heel strike, physical impact, no knee hyperextension)
+    with the smallest repeatability error is kept (among those within
+    ``REPEATABILITY_TIE`` of the best, the one with the least total input); its
+    ``info["start_energy_scan"]`` lists every candidate.  The designs
     run on ``workers`` processes (by default :func:`default_workers`); they change only
     the time: the candidates and every design are the same as in one process.
     """
