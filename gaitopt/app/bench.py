@@ -184,16 +184,13 @@ def _bench_design(row: _Rows, model, P) -> None:
         _median_time(lambda: fast.replay(q0, None, gait.injections), 5) * 1e3, "ms",
         _median_time(lambda: before.replay(q0, None, gait.injections), 3) * 1e3, "before the compiled DAE")
     from gaitopt.design.start_energy import default_workers
-    for case, spec in (("case 4", spec4), ("case 2", spec2)):
-        auto = replace(spec, start_search=_start_search(spec))
-        row(f"start-energy search, fewest ({case}, 13-point scan + halving rounds on "
-            f"{default_workers()} processes)", _median_time(lambda: design_gait(auto, model), 1),
-            "s", _median_time(lambda: design_gait(auto, model, workers=1), 1), "in one process")
-
-
-def _start_search(spec):
-    from gaitopt.app.spec import StartEnergySearch
-    return StartEnergySearch(low=2.0, high=14.0, count=13)
+    for case in ("case4", "case2"):        # each file's own search settings
+        auto = load_problem(P / f"thesis-{case}.toml", ["injection.start_energy=auto"])
+        s = auto.start_search
+        row(f"start-energy search, fewest ({case}, {s.count}-point scan + {s.rounds} halving "
+            f"rounds on {default_workers()} processes)",
+            _median_time(lambda: design_gait(auto, model), 1), "s",
+            _median_time(lambda: design_gait(auto, model, workers=1), 1), "in one process")
 
 
 def _bench_nlp(row: _Rows, model, P) -> None:

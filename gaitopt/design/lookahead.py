@@ -85,14 +85,9 @@ class Shooter:
         ``horizon`` seconds after the jump (then its status is "horizon")."""
         known = self.shots.get(energy)
         if known is None or (known.status == "horizon" and horizon is None):
-            branch = self.run.branch(self.none)
-            branch.lazy = True               # its impasse is located when it is kept
-            _count_shot(branch)
-            branch.apply_jump(self.run.d._jump_for_energy(self.q, self.dq, energy, self.sign),
-                              "impasse")
-            arc = self._predicted_arc(energy)
-            if arc is not None:            # the first run ends just past the impasse
-                branch.run_time = max(branch.run_time, FIRST_RUN_PAST * arc)
+            branch = _launch(self.run, self.none,
+                             self.run.d._jump_for_energy(self.q, self.dq, energy, self.sign),
+                             self._predicted_arc(energy))
             if horizon is not None and branch.t + horizon < branch.horizon:
                 branch.horizon = branch.t + horizon
                 branch.advance_to_end()
@@ -127,6 +122,19 @@ class Shooter:
         ref = min(own or near(self.prior), key=lambda a: abs(math.log(a[0] / energy)),
                   default=None)
         return ref[1] * energy / ref[0] if ref is not None else None
+
+
+def _launch(run: StepRun, policy, jump: np.ndarray, arc: float | None) -> StepRun:
+    """A shot from where ``run`` stands: a lazy branch (its impasse is located only if it
+    is kept) with ``jump`` applied, counted against the budget, its first run planned to
+    end just past ``arc`` (the predicted time to the next impasse), not yet advanced."""
+    branch = run.branch(policy)
+    branch.lazy = True
+    _count_shot(branch)
+    branch.apply_jump(jump, "impasse")
+    if arc is not None:
+        branch.run_time = max(branch.run_time, FIRST_RUN_PAST * arc)
+    return branch
 
 
 def _count_shot(branch: StepRun) -> None:
@@ -239,12 +247,7 @@ def _hug(run: StepRun, arc: float | None = None) -> StepRun | None:
                             "impasse")
     except StepFailed:
         return None
-    branch = run.branch(replace(p, policy="none"))
-    branch.lazy = True
-    _count_shot(branch)
-    branch.apply_jump(jump, "impasse")
-    if arc is not None:
-        branch.run_time = max(branch.run_time, FIRST_RUN_PAST * arc)
+    branch = _launch(run, replace(p, policy="none"), jump, arc)
     branch.advance_to_end()
     return branch if branch.status == "impasse" or acceptable(branch) else None
 

@@ -123,9 +123,9 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
     cases).  The acceptable step (heel strike, physical impact, no knee hyperextension)
     with the smallest repeatability error is kept (among those within
     ``REPEATABILITY_TIE`` of the best, the one with the least total input); its
-    ``info["start_energy_scan"]`` lists every candidate.  The designs
-    run on ``workers`` processes (by default :func:`default_workers`); they change only
-    the time: the candidates and every design are the same as in one process.
+    ``info["start_energy_scan"]`` lists every candidate.  The designs run on ``workers``
+    processes (by default :func:`default_workers`); they change only the time: the
+    candidates and every design are the same as in one process.
     """
     model = model or BipedModel(spec.params)
     designer = GaitDesigner(model, spec.design, spec.integrator)
@@ -151,17 +151,15 @@ def design_gait(spec: DesignProblem, model: BipedModel | None = None,
     energies = [float(E) for E in np.linspace(s.low, s.high, s.count)]
     with _designs(designer, q0, dq0, spec.injection,
                   default_workers() if workers is None else workers) as designs:
-        for E0, gait in zip(energies, designs(energies)):
-            record(E0, gait)
-        for _ in range(s.rounds):
+        for _ in range(1 + s.rounds):      # the scan, then the refinement's rounds
+            for E0, gait in zip(energies, designs(energies)):
+                record(E0, gait)
             scores = {E0: sc for E0, (sc, _) in cache.items()}
             if not np.isfinite(min(scores.values())):
                 break                      # nothing acceptable to refine
             energies = refinement_points(scores, START_ENERGY_TOL * (s.high - s.low))
             if not energies:
                 break
-            for E0, gait in zip(energies, designs(energies)):
-                record(E0, gait)
     best = preferred(list(cache.values()))
     info = {**best.info, "start_energy": best.injections[0].dV if best.injections else None,
             "start_energy_scan": sorted(scan, key=lambda r: r["start_energy"])}

@@ -265,7 +265,7 @@ MUTANTS: tuple[Mutant, ...] = (
            "for j in (i - 1, i + 1)", "for j in (i + 1,)", ("tests/test_event_location.py",),
            "the refinement only looks above the best start energy"),
     Mutant("rounds_setting_ignored", "gaitopt/design/start_energy.py",
-           "for _ in range(s.rounds):", "for _ in range(REFINE_ROUNDS):",
+           "for _ in range(1 + s.rounds):", "for _ in range(1 + REFINE_ROUNDS):",
            ("tests/test_event_location.py",),
            "the search makes its default rounds whatever start_energy_rounds says"),
     Mutant("refinement_ties_to_the_last", "gaitopt/design/start_energy.py",

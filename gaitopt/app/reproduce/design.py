@@ -10,8 +10,7 @@ from gaitopt.app.report import verdict
 from gaitopt.app.reproduce.context import ReproduceContext
 from gaitopt.app.spec import load_problem
 from gaitopt.app.workflows import run_energy_comparison
-from gaitopt.design.start_energy import (REFINE_ROUNDS, REPEATABILITY_TIE, design_gait, preferred,
-                                         score)
+from gaitopt.design.start_energy import REPEATABILITY_TIE, design_gait, preferred, score
 
 THESIS_END_POSTURE = [-0.114, 0.172, -0.286, -0.141, 0.100]
 
@@ -152,7 +151,7 @@ def _search_table(paths, designed) -> tuple[list[list], list[dict]]:
                                     "landing_x", "start_step", "wall_time_s",
                                     "file_start_energy", "file_repeatability_error",
                                     "preferred_by_the_goal"], rows[-1])),
-                        "scan": scan})
+                        "refinement_rounds": spec.start_search.rounds, "scan": scan})
     return rows, records
 
 
@@ -162,8 +161,10 @@ def _report_search(ctx: ReproduceContext, designed) -> None:
     paths = [ctx.problems / f"thesis-case{k}.toml" for k in (1, 2, 3, 4)]
     search_rows, ctx.summary["design_start_search"] = _search_table(paths, designed)
     slow = search_rows[0]
+    rounds = "/".join(sorted({str(r["refinement_rounds"])
+                              for r in ctx.summary["design_start_search"]}))
     rep.para("The start-energy search of each case (its file's range and grid, then up to "
-             f"{REFINE_ROUNDS} rounds (`start_energy_rounds`) that halve the bracket of the "
+             f"{rounds} rounds (`start_energy_rounds`) that halve the bracket of the "
              "best design, two designs a round; all on two processes): the "
              "start energies that complete a step at all, the best, and where its swing "
              "foot lands beside the start posture's step. At the slowest speed the best "
