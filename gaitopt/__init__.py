@@ -24,5 +24,33 @@ from gaitopt.model.params import BipedParams
 from gaitopt.model.biped import BipedModel, THESIS_INITIAL_POSTURE
 from gaitopt.core.errors import SpecError, SolverError
 
-__all__ = ["BipedParams", "BipedModel", "THESIS_INITIAL_POSTURE", "SpecError", "SolverError"]
+#: The Python API a user types, by name -> (module, attribute); imported on first use, so
+#: ``import gaitopt`` stays light (no Ipopt, IDAS or compiler is touched until needed).
+_API = {
+    "load_problem": ("gaitopt.app.spec", "load_problem"),
+    "load_controller": ("gaitopt.control.spec", "load_controller"),
+    "load_robot": ("gaitopt.model.robot", "load_robot"),
+    "design_gait": ("gaitopt.design.start_energy", "design_gait"),
+    "solve_problem": ("gaitopt.nlp.solve", "solve_problem"),
+    "ClosedLoop": ("gaitopt.control.closed_loop", "ClosedLoop"),
+    "SimulationSettings": ("gaitopt.control.settings", "SimulationSettings"),
+    "Gait": ("gaitopt.core.gait", "Gait"),
+}
+
+__all__ = ["BipedParams", "BipedModel", "THESIS_INITIAL_POSTURE", "SpecError", "SolverError",
+           *_API]
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    if name in _API:
+        import importlib
+        module, attr = _API[name]
+        value = getattr(importlib.import_module(module), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'gaitopt' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + list(_API))

@@ -51,49 +51,20 @@ def test_an_impasse_between_outputs_is_located_as_well_as_by_runs(case4, k):
     thr = spec.injection.monitor_threshold
     x0, to_impasse = _before_impasse(gait, k)
     hs = spec.integrator.output_step / d.sub
-    xs = d._integrate_outputs(x0, hs, int(to_impasse / hs) + 1)
-    m = np.abs(d._event_values(xs)[:, 3])
+    xs = d.integrate_outputs(x0, hs, int(to_impasse / hs) + 1)
+    m = np.abs(d.event_values(xs)[:, 3])
     j = int(np.nonzero(m < thr)[0][0])
     assert j > 0
     xa, xb = xs[:, j - 1], xs[:, j]
-    g = lambda xx: thr - abs(d._event_values(xx)[3])       # noqa: E731
-    t, x = d._locate_between(xa, xb, hs, g)
+    g = lambda xx: thr - abs(d.event_values(xx)[3])       # noqa: E731
+    t, x = d.locate_between(xa, xb, hs, g)
     assert 0 < t < hs and 0 <= g(x) <= 1e-6 * thr          # on the far side, at the root
     tight = GaitDesigner(model, spec.design, replace(spec.integrator, abstol=1e-13,
                                                      reltol=1e-13))
-    t_ref = tight._locate(xa, hs, g, 0.0)
-    x_ref = tight._integrate(xa, t_ref)
+    t_ref = tight.locate(xa, hs, g, 0.0)
+    x_ref = tight.integrate(xa, t_ref)
     assert abs(t - t_ref) <= 2e-9
     assert np.abs(x - x_ref).max() <= 1e-6
-
-
-def test_fast_and_before_choose_the_same_fewest_design(case4):
-    """The look-ahead on the events between outputs (fast) and on the implementation before
-    the compiled DAE (IDAS restarted at every output, events checked at the outputs only,
-    located by runs): the same shots and the same injections, up to the last.  The last
-    (rule 2's least finishing energy) may differ, and then only because the previous
-    implementation's final arc dips below the impasse threshold between two of its 2 ms
-    outputs, unseen (case 4: |m| = 0.099991 at 1.5 ms, so 1.078 mJ instead of 1.156)."""
-    spec, model, d, gait = case4
-    before = GaitDesigner(model, spec.design, spec.integrator, fast=False).design(
-        np.array(spec.initial.q), None, spec.injection)
-    assert gait.status == before.status == "heel_strike"
-    assert gait.info["lookahead_shots"] == before.info["lookahead_shots"]
-    assert [i.kind for i in gait.injections] == [i.kind for i in before.injections]
-    np.testing.assert_allclose([i.t for i in gait.injections],
-                               [i.t for i in before.injections], atol=1e-7)
-    np.testing.assert_allclose([i.dV for i in gait.injections[:-1]],
-                               [i.dV for i in before.injections[:-1]], rtol=1e-6)
-    last, last_before = gait.injections[-1].dV, before.injections[-1].dV
-    if abs(last - last_before) > 1e-6 * last:
-        assert last > last_before
-        k = np.nonzero(before.t == before.injections[-1].t)[0][-1]
-        thr = spec.injection.monitor_threshold
-        hs = spec.integrator.output_step / 32
-        xs = d._integrate_outputs(np.r_[before.q[k], before.dq[k]], hs, 32 * 3)
-        assert np.abs(d._event_values(xs)[:, 3]).min() < thr      # the dip it missed
-    else:
-        assert gait.step_period == pytest.approx(before.step_period, abs=1e-7)
 
 
 @pytest.mark.skipif(default_workers() < 2, reason="needs two cores and fork")
@@ -196,7 +167,7 @@ def test_a_pending_impasse_settles_where_the_precise_location_puts_it(case4):
     lazy = shooter.shoot(first.dV)
     assert lazy.status == "impasse" and lazy.pending is not None
     precise = run.branch(shooter.none)                 # the same shot, located at once
-    precise.apply_jump(designer._jump_for_energy(shooter.q, shooter.dq, first.dV,
+    precise.apply_jump(designer.jump_for_energy(shooter.q, shooter.dq, first.dV,
                                                  shooter.sign), "impasse")
     precise.advance_to_end()
     assert precise.status == "impasse" and precise.pending is None

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from gaitopt import SpecError
-from gaitopt.design.dae import GaitDesigner, InjectionPolicy, IntegratorSettings
+from gaitopt.design.dae import GaitDesigner
+from gaitopt.design.settings import InjectionPolicy, IntegratorSettings
 from gaitopt.design.constraint_functions import GaitConstraints, GaitDesign
 from gaitopt.model.biped import THESIS_INITIAL_POSTURE
 from gaitopt.app.spec import load_problem

@@ -160,11 +160,11 @@ def test_look_ahead_never_accepts_an_inadmissible_heel_strike(monkeypatch):
     """With every impact declared non-physical, no branch is acceptable: the step must end
     without a heel strike, saying why."""
     spec, model, designer = _case(4)
-    real = designer._heel_strike
+    real = designer.heel_strike
 
     def unphysical(t, x):
         return replace(real(t, x), physical=False, reason="test: declared non-physical")
-    monkeypatch.setattr(designer, "_heel_strike", unphysical)
+    monkeypatch.setattr(designer, "heel_strike", unphysical)
     gait = designer.design(np.array(spec.initial.q), None, spec.injection)
     assert gait.status != "heel_strike" or not gait.heel_strike.physical
     assert gait.status == "injection_failed" and "look-ahead" in gait.reason
@@ -181,19 +181,23 @@ def test_acceptable_rejects_each_failed_check():
         assert not lookahead.acceptable(Branch(status, True))
 
 
-def test_fast_integration_gives_the_previous_gait():
-    """The compiled DAE with IDAS runs over several outputs against the in-process DAE
-    restarted at every output (the implementation before), same policy and start."""
+def test_the_designed_step_does_not_depend_on_the_integrators_tolerance():
+    """The compiled DAE's design (IDAS runs over several outputs, events between them) at
+    the file's tolerances against the same design with IDAS's tolerances 100 times tighter:
+    the same 40 injections at the same times to 1e-6 s, the same step period and heel-strike
+    posture to 1e-6."""
     spec, model, fast = _case(4)
-    slow = GaitDesigner(model, spec.design, spec.integrator, fast=False)
+    tight = GaitDesigner(model, spec.design, replace(
+        spec.integrator, abstol=spec.integrator.abstol / 100,
+        reltol=spec.integrator.reltol / 100))
     pol = replace(spec.injection, policy="restore_monitor", start_energy=10.456)
     q0 = np.array(spec.initial.q)
-    a, b = fast.design(q0, None, pol), slow.design(q0, None, pol)
+    a, b = fast.design(q0, None, pol), tight.design(q0, None, pol)
     assert len(a.injections) == len(b.injections) == 40
-    assert a.step_period == pytest.approx(b.step_period, abs=1e-7)
-    np.testing.assert_allclose(a.heel_strike.q, b.heel_strike.q, atol=1e-7)
+    assert a.step_period == pytest.approx(b.step_period, abs=1e-6)
+    np.testing.assert_allclose(a.heel_strike.q, b.heel_strike.q, atol=1e-6)
     np.testing.assert_allclose([i.t for i in a.injections], [i.t for i in b.injections],
-                               atol=1e-7)
+                               atol=1e-6)
 
 
 def test_replay_of_a_schedule_follows_the_design(fast_case):

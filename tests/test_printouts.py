@@ -148,7 +148,7 @@ def test_the_sweeps_energy_profiles_are_coloured_by_speed_with_units(smooth24_ga
 
 
 def test_passive_figures_label_both_axes_with_the_models_units():
-    from gaitopt.app.passive import _phase_figure, _stick_figure
+    from gaitopt.app.passive import _phase_figure, stick_figure
     from gaitopt.model.chain import ChainModel, load_chain
     from pathlib import Path
     th = np.zeros((5, 2))
@@ -156,7 +156,7 @@ def test_passive_figures_label_both_axes_with_the_models_units():
     assert "sqrt(l/g)" in _phase_figure(None, th, th, "t", time_unit="sqrt(l/g)").axes[0] \
         .get_ylabel()
     robot = Path(__file__).resolve().parent.parent / "problems" / "robots" / "compass-gait.toml"
-    ax = _stick_figure(ChainModel(load_chain(robot)), th, "t").axes[0]
+    ax = stick_figure(ChainModel(load_chain(robot)), th, "t").axes[0]
     assert ax.get_xlabel().endswith("[m]") and ax.get_ylabel().endswith("[m]")
 
 

@@ -151,7 +151,7 @@ class StepMap:
         (K, 6) and, with ``Phi``, the sensitivities after each period (15, 10 K)."""
         gains = self.cl.gains
         if Phi is None:
-            X, Z, TR, OUT = self.cl._chunk(x, z, t_ref, gains)
+            X, Z, TR, OUT = self.cl.chunk_call()(x, z, t_ref, gains)
             K = len(TR)
             return (X.reshape(K, 10), Z.reshape(K, 5), TR, OUT.reshape(K, -1)[:, 15:], None)
         ACC, PHI, EV = self._chunk(np.r_[x, z, t_ref], Phi.ravel(order="F"), gains)
@@ -163,7 +163,7 @@ class StepMap:
     def _heel_strike(self, x, z, t_ref, Phi, t0, lifted, jacobian) -> Step:
         cl = self.cl
         Tf, gains = cl.spec.control_period, cl.gains
-        dt = locate_touchdown(cl._period, x, z, t_ref, Tf, gains)
+        dt = locate_touchdown(cl.period_call(), x, z, t_ref, Tf, gains)
         for _ in range(8):                       # Newton on the guard, to machine precision
             x_m, J, dxdt, dydt = self._sens(x, z, t_ref, dt, gains)
             y = float(np.array(cl.model.swing_foot(x_m[:5]))[1, 0])
@@ -174,7 +174,7 @@ class StepMap:
         ev = cl.period_call()(x, z, t_ref, dt, gains)[5]    # the contact up to the touchdown
         if contact_loss(ev, cl.settings):
             raise SolverError(fall_reason(x_m, ev, t0, dt, cl.settings))
-        foot_x, foot_vy, F, v_old, x_p, _ = cl._touch(x_m, min(t_ref + dt, cl.gait.step_period))
+        foot_x, foot_vy, F, v_old, x_p, _ = cl.touchdown(x_m, min(t_ref + dt, cl.gait.step_period))
         c = classify_contact(t0 + dt, x_m, lifted, cl.gait.step_length, cl.settings,
                              float(foot_x[0]), float(foot_vy[0]), F, float(v_old[0]))
         if not c.heel_strike:

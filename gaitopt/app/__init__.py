@@ -6,6 +6,6 @@ behind the commands (:mod:`.workflows`), result summaries (:mod:`.results`), fig
 (:mod:`.report`), ``gaitopt reproduce`` as stages (:mod:`.reproduce`), the benchmark
 (:mod:`.bench`) and the thin command line over all of it (:mod:`.cli`).
 
-May import: every other subpackage; nothing imports ``app`` (except the compatibility
-modules ``gaitopt.spec``, ``gaitopt.optimize``, ``gaitopt.simulate``).
+May import: every other subpackage; nothing imports ``app`` (the top-level ``gaitopt``
+names ``load_problem`` from here, on first use).
 """

@@ -10,7 +10,7 @@ import argparse
 import numpy as np
 
 from gaitopt.app import io
-from gaitopt.app.commands import Progress, _sim_settings, _steps
+from gaitopt.app.commands import Progress, requested_steps, simulation_settings
 from gaitopt.app.text import warn_reference_contact
 from gaitopt.app.examples import resolve
 from gaitopt.core.errors import SpecError
@@ -63,7 +63,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     from gaitopt.control import load_controller
     specs = [load_controller(resolve(c, "controllers")) for c in args.controllers]
     study = load_study(resolve(args.study, "controllers"), args.set)
-    if _steps(args) is not None:
+    if requested_steps(args) is not None:
         from dataclasses import replace
         study = replace(study, steps=args.steps)
     if args.workers is not None and not 1 <= args.workers <= 1024:
@@ -84,10 +84,10 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     bar = _bar(progress, "walking")
     with io.result_folder(out) as tmp:
         s = run_robustness(specs, gait, study, tmp, gait_arg=args.gait, workers=args.workers,
-                           scheduler=args.scheduler, settings=_sim_settings(args),
+                           scheduler=args.scheduler, settings=simulation_settings(args),
                            progress=bar)
     progress.done()
-    warn_reference_contact(gait, _sim_settings(args))   # after: every input was checked
+    warn_reference_contact(gait, simulation_settings(args))   # after: every input was checked
     print(f"{s['samples']} samples x {len(specs)} controllers on {s['workers']} worker(s) "
           f"({s['executor']}): {s['walks_per_second']:.1f} walks/s; results in {out}/")
     for name, st in s["controllers"].items():

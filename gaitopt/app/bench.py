@@ -1,9 +1,8 @@
-"""``gaitopt bench``: timings of the hot paths, each beside a reference implementation.
+"""``gaitopt bench``: timings of the hot paths, most beside a reference implementation.
 
 Measured in one run on this machine: model build; one evaluation of D, h, G together
 (generated C vs the in-process CasADi VM); designed steps with both injection policies and
-a replayed schedule (IDAS, beside the implementation before the compiled DAE); walk-0.4m build and
-solve (compiled NLP vs in-process, and vs the same problem written plainly with
+a replayed schedule (IDAS); walk-0.4m build and solve (compiled NLP vs in-process, and vs the same problem written plainly with
 casadi.Opti, as MX and expanded to SX); ten steps of sliding-mode walking (compiled closed loop
 vs a NumPy + scipy.integrate.solve_ivp loop); one controller evaluation in generated C;
 a robustness study serially and on two Dask workers; a 13-speed sweep against one cold
@@ -149,9 +148,8 @@ def _bench_model(row: _Rows, model) -> None:
 
 
 def _bench_design(row: _Rows, model, P) -> None:
-    """Designed steps of thesis case 4 (and the medium speed) with both policies, beside
-    the implementation before the compiled DAE (in-process DAE, IDAS restarted at every 2 ms
-    output); a step's schedule replayed; the start-energy search with ``fewest``."""
+    """Designed steps of thesis case 4 (and the medium speed) with both policies; a step's
+    schedule replayed; the start-energy search with ``fewest``."""
     from dataclasses import replace
     from gaitopt.app.spec import load_problem
     from gaitopt.design.dae import GaitDesigner
@@ -160,29 +158,21 @@ def _bench_design(row: _Rows, model, P) -> None:
     spec4 = load_problem(P / "thesis-case4.toml")
     q0 = np.array(spec4.initial.q)
     fast = GaitDesigner(model, spec4.design, spec4.integrator)
-    before = GaitDesigner(model, spec4.design, spec4.integrator, fast=False)
     from gaitopt.app.reproduce.design import RESTORE_MONITOR_START
     old = replace(spec4.injection, policy="restore_monitor",
                   start_energy=RESTORE_MONITOR_START["thesis-case4"])
     gait = fast.design(q0, None, old)
     row(f"one designed step, restore_monitor (IDAS, case 4, {len(gait.injections)} injections)",
-        _median_time(lambda: fast.design(q0, None, old), 5), "s",
-        _median_time(lambda: before.design(q0, None, old), 3), "before the compiled DAE")
+        _median_time(lambda: fast.design(q0, None, old), 5), "s")
     row("one designed step, fewest look-ahead (case 4)",
-        _median_time(lambda: fast.design(q0, None, spec4.injection), 5), "s",
-        _median_time(lambda: before.design(q0, None, spec4.injection), 1),
-        "before the compiled DAE")
+        _median_time(lambda: fast.design(q0, None, spec4.injection), 5), "s")
     spec2 = load_problem(P / "thesis-case2.toml")
     q2 = np.array(spec2.initial.q)
     fast2 = GaitDesigner(model, spec2.design, spec2.integrator)
-    before2 = GaitDesigner(model, spec2.design, spec2.integrator, fast=False)
     row("one designed step, fewest look-ahead (case 2)",
-        _median_time(lambda: fast2.design(q2, None, spec2.injection), 5), "s",
-        _median_time(lambda: before2.design(q2, None, spec2.injection), 1),
-        "before the compiled DAE")
+        _median_time(lambda: fast2.design(q2, None, spec2.injection), 5), "s")
     row(f"a step with given injections (replay, case 4, {len(gait.injections)} injections)",
-        _median_time(lambda: fast.replay(q0, None, gait.injections), 5) * 1e3, "ms",
-        _median_time(lambda: before.replay(q0, None, gait.injections), 3) * 1e3, "before the compiled DAE")
+        _median_time(lambda: fast.replay(q0, None, gait.injections), 5) * 1e3, "ms")
     from gaitopt.design.start_energy import default_workers
     for case in ("case4", "case2"):        # each file's own search settings
         auto = load_problem(P / f"thesis-{case}.toml", ["injection.start_energy=auto"])

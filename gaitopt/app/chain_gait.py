@@ -10,7 +10,7 @@ import matplotlib
 import numpy as np
 
 from gaitopt.app import io
-from gaitopt.app.passive import _stick_figure, robot_problem
+from gaitopt.app.passive import stick_figure, robot_problem
 from gaitopt.core.errors import SpecError
 from gaitopt.core.tables import blame_overrides
 from gaitopt.model.chain import ChainModel, ChainSpec
@@ -95,7 +95,7 @@ def run_chain_gait(prob: ChainGaitProblem, out: Path, progress=None) -> dict:
                "problem": {"name": prob.name, "source": prob.source}}
     io.write_json(out / "summary.json", summary)
     title = f"{prob.name}: T = {gait.T:.4f} s, slope {prob.slope:g} rad"
-    io.save_figure(_stick_figure(model, gait.theta, f"One step, {title}"), out / "stick.png")
+    io.save_figure(stick_figure(model, gait.theta, f"One step, {title}"), out / "stick.png")
     io.save_figure(_torque_figure(gait, title), out / "torques.png")
     return summary
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 import math
 
-import numpy as np
 import sys
 from pathlib import Path
 
@@ -29,60 +28,47 @@ def load_params(arg: str) -> BipedParams:
     return BipedParams.from_mapping(table, source=arg)
 
 
-def _robot_file(arg: str) -> Path | None:
-    """A model file (``[robot]``): a path, or the name of one in problems/robots/."""
-    from gaitopt.app.examples import examples_dir
-    path = Path(arg)
-    if not path.is_file():
-        path = examples_dir("problems") / "robots" / f"{arg}.toml"
-    if not path.is_file():
-        return None
-    from gaitopt.core.tables import read_toml
-    return path if "robot" in read_toml(path, "model file") else None
-
-
-def cmd_chain_model(path: Path) -> int:
-    """The summary of a chain biped from a model file."""
-    from gaitopt.model.chain import ChainModel, load_chain
-    spec = load_chain(path)
-    model = ChainModel(spec)
-    th = np.zeros(spec.n)
-    D = np.array(model.mass_matrix(th))
+def cmd_model(args: argparse.Namespace) -> int:
+    """``gaitopt model``: one summary for any robot (a preset, a model file, or a
+    ``[params]`` file of the five-link robot); the five-link robot's adds the thesis's
+    posture."""
+    from gaitopt.model.biped import BipedModel
+    from gaitopt.model.robot import load_robot, resolve_robot_file, summarize
     from gaitopt.app.text import model_units
-    kg, m, J = model_units(spec.g)
-    print(f"gaitopt planar chain biped {spec.name} ({path})"
-          + ("" if kg else f"; nondimensional (g = {spec.g:g}): masses, lengths and energies "
+    if args.params in BipedParams.PRESETS or resolve_robot_file(args.params) is not None:
+        robot = load_robot(args.params)
+    else:
+        robot = BipedModel(load_params(args.params))
+        robot.name = robot.source = args.params
+    s = summarize(robot)
+    kg, m, J = model_units(s.g)
+    print(f"gaitopt robot {s.name} ({s.family}, from {s.source})"
+          + ("" if kg else f"; nondimensional (g = {s.g:g}): masses, lengths and energies "
                           "in the model's own units"))
-    print(f"  links              : {', '.join(k.name for k in spec.links)} ({spec.n} angles)")
-    print(f"  total mass         : {spec.total_mass:.4g}{kg} (hip {spec.hip_mass:g}{kg}, feet "
-          f"{spec.foot_mass:g}{kg} each)")
-    print(f"  leg length         : {spec.leg_length:.4g}{m}")
-    print(f"  upright energy     : {float(model.energy(th, th)):.6g}{J}")
-    print(f"  cond(D) upright    : {np.linalg.cond(D):.4g} (symmetric positive definite: "
-          f"{bool(np.allclose(D, D.T) and np.linalg.eigvalsh(D).min() > 0)})")
+    print(f"  links              : {', '.join(s.links)} ({len(s.coordinates)} coordinates: "
+          f"{', '.join(s.coordinates)})")
+    print(f"  motors             : {', '.join(s.actuated) or 'none (passive)'}")
+    print(f"  total mass         : {s.total_mass:.4g}{kg} (hip {s.hip_mass:g}{kg}, feet "
+          f"{s.foot_mass:g}{kg} each)")
+    print(f"  leg length         : {s.leg_length:.4g}{m}")
+    print(f"  upright energy     : {s.upright_energy:.6g}{J}")
+    print(f"  cond(D) upright    : {s.upright_condition:.4g} (absolute angles; symmetric "
+          f"positive definite: {s.upright_spd})")
+    if isinstance(robot, BipedModel):
+        _print_thesis_posture(robot)
     return 0
 
 
-def cmd_model(args: argparse.Namespace) -> int:
-    from gaitopt.model.biped import BipedModel
-    if args.params not in BipedParams.PRESETS:
-        robot = _robot_file(args.params)
-        if robot is not None:
-            return cmd_chain_model(robot)
-    params = load_params(args.params)
-    model = BipedModel(params)
-    s = model.summary()
-    print(f"gaitopt five-link biped model ({args.params})")
-    print(f"  masses m1..m5      : {', '.join(f'{m:.3f}' for m in params.m)} kg")
-    print(f"  total mass         : {s['total_mass_kg']:.3f} kg")
-    print(f"  leg length l1 + l2 : {s['leg_length_m']:.3f} m")
+def _print_thesis_posture(model) -> None:
+    """The five-link robot at the thesis's initial posture (ch. 5), relative angles."""
+    s, p = model.summary(), model.params
+    print(f"  masses m1..m5      : {', '.join(f'{m:.3f}' for m in p.m)} kg")
     print(f"  initial posture q  : [{', '.join(f'{v:+.4f}' for v in s['q'])}] rad, dq = 0")
     print(f"  energy V = K + P   : {s['energy_J']:.4f} J (all potential)")
     x, y = s["swing_foot_m"]
     print(f"  swing foot (x, y)  : ({x:+.5f}, {y:+.6f}) m")
-    print(f"  cond(D)            : {s['mass_matrix_condition_number']:.1f}")
+    print(f"  cond(D) there      : {s['mass_matrix_condition_number']:.1f} (relative angles)")
     print(f"  model build time   : {s['build_time_s'] * 1e3:.1f} ms")
-    return 0
 
 
 class Progress:
@@ -201,7 +187,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0 if s["solved"] == len(s["rows"]) else 1
 
 
-def _sim_settings(args):
+def simulation_settings(args):
     from gaitopt.control.closed_loop import SimulationSettings
     kw = {}
     if getattr(args, "pinned_stance", False):
@@ -220,7 +206,7 @@ def _sim_settings(args):
     return SimulationSettings(**kw)
 
 
-def _steps(args) -> int | None:
+def requested_steps(args) -> int | None:
     if args.steps is not None and args.steps < 1:
         raise SpecError("--steps must be a whole number >= 1", key="--steps")
     if args.steps is not None:
@@ -233,7 +219,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from gaitopt.app.workflows import load_reference_gait, run_simulation
     spec = load_controller(resolve(args.controller, "controllers"))
     unc = Uncertainty.case(args.uncertainty) if args.uncertainty else spec.uncertainty
-    settings, steps = _sim_settings(args), _steps(args)
+    settings, steps = simulation_settings(args), requested_steps(args)
     out = io.check_output_location(args.out)
     progress = Progress(args.quiet)
     gait = load_reference_gait(resolve(args.gait, "problems"), progress)
@@ -275,7 +261,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
                         key="--cases")
     for c in cases:
         Uncertainty.case(c)
-    settings, steps = _sim_settings(args), _steps(args)
+    settings, steps = simulation_settings(args), requested_steps(args)
     out = io.check_output_location(args.out)
     progress = Progress(args.quiet)
     gait = load_reference_gait(resolve(args.gait, "problems"), progress)
@@ -300,7 +286,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
     from gaitopt.app.workflows import load_reference_gait, run_stability
     spec = load_controller(resolve(args.controller, "controllers"))
     unc = Uncertainty.case(args.uncertainty) if args.uncertainty else spec.uncertainty
-    settings = _sim_settings(args)
+    settings = simulation_settings(args)
     out = io.check_output_location(args.out)
     progress = Progress(args.quiet)
     gait = load_reference_gait(resolve(args.gait, "problems"), progress)

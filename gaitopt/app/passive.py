@@ -112,7 +112,7 @@ def _phase_figure(t, th, dth, title: str, labels=None, time_unit: str = "s") -> 
     return fig
 
 
-def _stick_figure(model: ChainModel, th, title: str, frames: int = 10,
+def stick_figure(model: ChainModel, th, title: str, frames: int = 10,
                   length_unit: str = "m") -> Figure:
     fig = Figure(figsize=(7, 4))
     ax = fig.subplots()
@@ -184,7 +184,7 @@ def run_limit_cycle(prob: PassiveProblem, out: Path) -> dict:
     io.save_figure(_phase_figure(t, th, dth, f"Limit cycle\n{title}", _link_labels(prob.robot),
                                  prob.time_unit),
                    out / "phase.png")
-    io.save_figure(_stick_figure(model, th, f"One step\n{title}",
+    io.save_figure(stick_figure(model, th, f"One step\n{title}",
                                  length_unit="m" if prob.time_unit == "s" else "leg lengths"),
                    out / "stick.png")
     io.save_figure(plots.multipliers_figure(lc.multipliers, f"Floquet multipliers, {prob.name}"),

@@ -104,7 +104,7 @@ def nlp_summary(res, nlp, spec) -> dict[str, Any]:
     terms = nlp.objective_terms(res.w)
     L = g.step_length
     pos_work = terms["positive_work"]
-    ipopt_ok = res.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    ipopt_ok = res.ipopt_converged
     status = "solved" if res.success else ("verification_failed" if ipopt_ok else "failed")
     power = np.sum(g.tau * g.dq, axis=1)
     return {

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from gaitopt.design.dae import InjectionPolicy, IntegratorSettings
+from gaitopt.design.settings import InjectionPolicy, IntegratorSettings
 from gaitopt.app import io
 from gaitopt.core.errors import SpecError
 from gaitopt.core.tables import Table, apply_overrides, blame_overrides, read_toml
@@ -179,31 +179,34 @@ def _parse_injection(top: Table) -> tuple[InjectionPolicy, StartEnergySearch | N
                                 "start_energy_low", "start_energy_high",
                                 "start_energy_count", "start_energy_rounds"))
     search = None
-    start_energy = 8.0
+    d = InjectionPolicy()                  # the defaults live in the dataclass, once
+    start_energy = d.start_energy
     if inj.has("start_energy") and inj.data["start_energy"] == "auto":
+        e = StartEnergySearch()
         search = StartEnergySearch(
-            low=inj.number("start_energy_low", 2.0, positive=True),
-            high=inj.number("start_energy_high", 16.0, positive=True),
-            count=inj.integer("start_energy_count", 15, minimum=2),
-            rounds=inj.integer("start_energy_rounds", REFINE_ROUNDS, minimum=0))
+            low=inj.number("start_energy_low", e.low, positive=True),
+            high=inj.number("start_energy_high", e.high, positive=True),
+            count=inj.integer("start_energy_count", e.count, minimum=2),
+            rounds=inj.integer("start_energy_rounds", e.rounds, minimum=0))
         if not search.high > search.low:
             raise SpecError("must be > start_energy_low", key="injection.start_energy_high")
     else:
         if inj.has("start_energy") and isinstance(inj.data["start_energy"], str):
             raise SpecError(f"expected a number [J] or \"auto\", got "
                             f"{inj.data['start_energy']!r}", key="injection.start_energy")
-        start_energy = inj.number("start_energy", 8.0)
+        start_energy = inj.number("start_energy", d.start_energy)
     injection = InjectionPolicy(
-        policy=inj.string("policy", "restore_monitor"),
+        policy=inj.string("policy", d.policy),
         start_energy=start_energy,
-        monitor_threshold=inj.number("monitor_threshold", 0.1),
-        monitor_target=inj.number("monitor_target", 0.15),
-        energy=inj.number("energy", 1.0),
-        max_injections=inj.integer("max_injections", 200),
-        lookahead_max_energy=inj.number("lookahead_max_energy", 20.0),
-        lookahead_count=inj.integer("lookahead_count", 12, minimum=2),
-        lookahead_max_shots=inj.integer("lookahead_max_shots", 300, minimum=1),
-        lookahead_horizon=inj.number("lookahead_horizon", 0.15, positive=True))
+        monitor_threshold=inj.number("monitor_threshold", d.monitor_threshold),
+        monitor_target=inj.number("monitor_target", d.monitor_target),
+        energy=inj.number("energy", d.energy),
+        max_injections=inj.integer("max_injections", d.max_injections),
+        lookahead_max_energy=inj.number("lookahead_max_energy", d.lookahead_max_energy),
+        lookahead_count=inj.integer("lookahead_count", d.lookahead_count, minimum=2),
+        lookahead_max_shots=inj.integer("lookahead_max_shots", d.lookahead_max_shots,
+                                        minimum=1),
+        lookahead_horizon=inj.number("lookahead_horizon", d.lookahead_horizon, positive=True))
     return injection, search
 
 

@@ -130,7 +130,7 @@ def run_optimize(spec: ProblemSpec, out: Path, progress=None, verbose: bool = Fa
     from gaitopt.core.errors import SolverError
     from gaitopt.nlp.solve import solve_problem
     nlp, res = solve_problem(spec, progress=progress, verbose=verbose)
-    if res.ipopt_status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+    if not res.ipopt_converged:
         name, viol = res.worst_constraint
         raise SolverError(f"{spec.source}: Ipopt {res.ipopt_status} after {res.iterations} "
                           f"iterations; worst-violated constraint: {name} "

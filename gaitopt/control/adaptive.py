@@ -24,7 +24,7 @@ def adaptive_heel_strikes(cl, steps: int, rtol: float = 1e-10, atol: float = 1e-
     while len(out) < steps:
         if t_ref > 2 * cl.gait.step_period:
             raise RuntimeError(f"no heel strike in step {len(out) + 1} of the adaptive run")
-        _, _, tau, e, _, _ = cl._period(x, z, t_ref, 0.0, gains)        # the held torque
+        _, _, tau, e, _, _ = cl.period_call()(x, z, t_ref, 0.0, gains)        # the held torque
         sol = solve_ivp(lambda _t, xx: np.r_[xx[5:], np.array(f(xx[:5], xx[5:], tau)).ravel()],
                         (0.0, Tf), x, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
         x1 = sol.y[:, -1]

@@ -279,6 +279,19 @@ class ClosedLoop:
         extra = self._extras(j)
         return (lambda *a: self._period(*a, *extra)) if extra else self._period
 
+    def chunk_call(self, j: int = 0):
+        """``settings.chunk`` control periods as a call (x, z, t_ref, gains) -> (X, Z,
+        T_ref, OUT) of NumPy arrays (flattened column by column), with the study inputs
+        from period ``j`` (a study loop)."""
+        extra = self._extras(j, self.settings.chunk)
+        return (lambda *a: self._chunk(*a, *extra)) if extra else self._chunk
+
+    def touchdown(self, x_minus: np.ndarray, t_ref: float) -> list[np.ndarray]:
+        """The true model's touchdown at the pre-impact state ``x_minus``: (foot_x,
+        foot_vy, impulse, old_foot_vy, x_plus, q_d), see
+        :func:`~gaitopt.control.period.build_touchdown`."""
+        return self._touch(x_minus, t_ref)
+
     def _set_study_inputs(self, steps: int, estimate, noise) -> None:
         """A study run's estimate and its noise rows (zero past the given ones)."""
         est = self.estimate if estimate is None else np.asarray(estimate, float)

@@ -130,7 +130,7 @@ def parse_sample(t: Table) -> Sample:
         row = t.vector(k, 5, (0.0,) * 5)
         if min(row) <= -1:
             raise SpecError("relative errors must be > -1 (the estimate stays positive)",
-                            key=t._key(k))
+                            key=t.key(k))
         errors.append(row)
     push = None
     if any(t.has(k) for k in ("push_step", "push_time", "push_impulse")):

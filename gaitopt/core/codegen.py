@@ -284,16 +284,3 @@ class BufferedCall:
             dst[:] = src
         self.trigger()
         return [r.copy() for r in self.res]
-
-
-class PlainCall:
-    """An ordinary Function call with :class:`BufferedCall`'s interface (inputs not given
-    are zero, outputs flattened column by column, as copies)."""
-
-    def __init__(self, fn: ca.Function):
-        self.fn = fn
-
-    def __call__(self, *args):
-        full = list(args) + [ca.DM.zeros(self.fn.sparsity_in(i))
-                             for i in range(len(args), self.fn.n_in())]
-        return [np.array(r).ravel(order="F") for r in self.fn.call(full)]

@@ -53,9 +53,10 @@ class Table:
         for k in data:
             if k not in allowed:
                 raise SpecError(f"unknown key; expected one of {', '.join(sorted(allowed))}",
-                                key=self._key(k))
+                                key=self.key(k))
 
-    def _key(self, k: str) -> str:
+    def key(self, k: str) -> str:
+        """The full name of key ``k`` of this table, as an error names it."""
         return f"{self.path}.{k}" if self.path else k
 
     def has(self, k: str) -> bool:
@@ -67,21 +68,21 @@ class Table:
                large_below: float | None = None) -> float | None:
         if k not in self.data:
             if required:
-                raise SpecError("missing; expected a number", key=self._key(k))
+                raise SpecError("missing; expected a number", key=self.key(k))
             return default
         v = self.data[k]
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise SpecError(f"expected a number, got {type(v).__name__} {v!r}", key=self._key(k))
+            raise SpecError(f"expected a number, got {type(v).__name__} {v!r}", key=self.key(k))
         v = float(v)
         if not math.isfinite(v):
-            raise SpecError(f"{v} is not finite", key=self._key(k))
+            raise SpecError(f"{v} is not finite", key=self.key(k))
         if positive and not v > 0:
-            raise SpecError(f"{v} is not allowed; must be > 0", key=self._key(k))
+            raise SpecError(f"{v} is not allowed; must be > 0", key=self.key(k))
         if minimum is not None and v < minimum:
-            raise SpecError(f"{v} is not allowed; must be >= {minimum}", key=self._key(k))
+            raise SpecError(f"{v} is not allowed; must be >= {minimum}", key=self.key(k))
         if maximum is not None and v > maximum:
-            raise SpecError(f"{v} is not allowed; must be <= {maximum}", key=self._key(k))
-        check_large(v, self._key(k), above=large_above, below=large_below)
+            raise SpecError(f"{v} is not allowed; must be <= {maximum}", key=self.key(k))
+        check_large(v, self.key(k), above=large_above, below=large_below)
         return v
 
     def integer(self, k: str, default: int, *, minimum: int = 0, maximum: int | None = None,
@@ -90,26 +91,26 @@ class Table:
             return default
         v = self.data[k]
         if isinstance(v, bool) or not isinstance(v, int):
-            raise SpecError(f"expected a whole number, got {v!r}", key=self._key(k))
+            raise SpecError(f"expected a whole number, got {v!r}", key=self.key(k))
         if v < minimum:
-            raise SpecError(f"{v} is not allowed; must be >= {minimum}", key=self._key(k))
+            raise SpecError(f"{v} is not allowed; must be >= {minimum}", key=self.key(k))
         if maximum is not None and v > maximum:
-            raise SpecError(f"{v} is not allowed; must be <= {maximum}", key=self._key(k))
-        check_large(v, self._key(k), above=large_above)
+            raise SpecError(f"{v} is not allowed; must be <= {maximum}", key=self.key(k))
+        check_large(v, self.key(k), above=large_above)
         return v
 
     def string(self, k: str, default: str | None = None, *, choices: Iterable[str] | None = None,
                required: bool = False) -> str | None:
         if k not in self.data:
             if required:
-                raise SpecError("missing; expected a string", key=self._key(k))
+                raise SpecError("missing; expected a string", key=self.key(k))
             return default
         v = self.data[k]
         if not isinstance(v, str):
-            raise SpecError(f"expected a string, got {type(v).__name__} {v!r}", key=self._key(k))
+            raise SpecError(f"expected a string, got {type(v).__name__} {v!r}", key=self.key(k))
         if choices is not None and v not in choices:
             raise SpecError(f"unknown value '{v}'; expected one of {', '.join(choices)}",
-                            key=self._key(k))
+                            key=self.key(k))
         return v
 
     def boolean(self, k: str, default: bool) -> bool:
@@ -117,22 +118,22 @@ class Table:
             return default
         v = self.data[k]
         if not isinstance(v, bool):
-            raise SpecError(f"expected true or false, got {v!r}", key=self._key(k))
+            raise SpecError(f"expected true or false, got {v!r}", key=self.key(k))
         return v
 
     def vector(self, k: str, n: int, default: Iterable[float] | None = None) -> tuple[float, ...]:
         if k not in self.data:
             if default is None:
-                raise SpecError(f"missing; expected a list of {n} numbers", key=self._key(k))
+                raise SpecError(f"missing; expected a list of {n} numbers", key=self.key(k))
             return tuple(float(v) for v in default)
         v = self.data[k]
         if not isinstance(v, list) or len(v) != n:
-            raise SpecError(f"expected a list of {n} numbers", key=self._key(k))
+            raise SpecError(f"expected a list of {n} numbers", key=self.key(k))
         out = []
         for i, e in enumerate(v):
             if isinstance(e, bool) or not isinstance(e, (int, float)) or not math.isfinite(e):
                 raise SpecError(f"element {i}: expected a finite number, got {e!r}",
-                                key=self._key(k))
+                                key=self.key(k))
             out.append(float(e))
         return tuple(out)
 
@@ -145,13 +146,13 @@ class Table:
         v = self.data[k]
         if not isinstance(v, list) or not 1 <= len(v) <= longest:
             raise SpecError(f"expected a list of 1 to {longest} numbers, got {v!r}",
-                            key=self._key(k))
-        item = Table({str(i): e for i, e in enumerate(v)}, self._key(k), map(str, range(len(v))))
+                            key=self.key(k))
+        item = Table({str(i): e for i, e in enumerate(v)}, self.key(k), map(str, range(len(v))))
         return tuple(item.number(str(i), positive=positive, minimum=minimum)
                      for i in range(len(v)))
 
     def sub(self, k: str, allowed: Iterable[str]) -> "Table":
-        return Table(self.data.get(k, {}), self._key(k), allowed)
+        return Table(self.data.get(k, {}), self.key(k), allowed)
 
 
 def apply_overrides(data: dict, overrides: Iterable[str], source: str) -> dict:

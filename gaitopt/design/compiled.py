@@ -14,8 +14,7 @@ of a robot.
 * ``monitor(q, dq) -> m``, ``energy(q, dq) -> V``, ``direction(q) -> δ`` (the injection
   direction), ``mass(q) -> D``.
 
-Without a compiler, or with ``compile=False`` (the implementation before the compiled DAE,
-kept for the benchmark), they are the in-process Functions.
+Without a compiler they are the in-process Functions (the same arithmetic, slower).
 """
 from __future__ import annotations
 
@@ -74,13 +73,13 @@ def _symbolic(gc: GaitConstraints) -> list[ca.Function]:
     return [dae, dae.jacobian(), events, ddq_fn]
 
 
-def design_functions(gc: GaitConstraints, compile: bool = True) -> DesignFunctions:
-    """The hot-path Functions of the design of ``gc`` (compiled and cached when
-    ``compile``)."""
+def design_functions(gc: GaitConstraints) -> DesignFunctions:
+    """The hot-path Functions of the design of ``gc`` (compiled and cached when a compiler
+    is found)."""
     model, design = gc.model, gc.design
     functions = _symbolic(gc) + [
         gc.swing_monitor, model.energy, gc.injection_direction, model.mass_matrix]
-    if compile and codegen.find_compiler() is not None:
+    if codegen.find_compiler() is not None:
         built = codegen.compile_functions(functions, "gait_design", flags=("-O1",))
         functions = [built[f.name()] for f in functions]
     dae, _, events, ddq, monitor, energy, direction, mass = functions

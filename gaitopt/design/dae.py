@@ -50,59 +50,62 @@ from gaitopt.design.constraint_functions import GaitConstraints, GaitDesign
 from gaitopt.model.impact import impact_is_physical
 from gaitopt.model.biped import BipedModel
 from gaitopt.core.rootfind import first_crossing, newton_crossing
-# re-exported: the settings lived here before gaitopt.design.settings
-from gaitopt.design.settings import (POLICIES, InjectionPolicy,  # noqa: F401
-                                     IntegratorSettings)
+from gaitopt.design.lookahead import choose_injections
+from gaitopt.design.settings import InjectionPolicy, IntegratorSettings
 from gaitopt.design.step_run import StepFailed, StepRun
 
 log = logging.getLogger(__name__)
 
-SUB_OUTPUTS = 8     # event checks per output interval (fast implementation)
+SUB_OUTPUTS = 8     # event checks per output interval
 
 class GaitDesigner:
     """Designs one step from the constraint functions; build once, call :meth:`design` often."""
 
     def __init__(self, model: BipedModel, design: GaitDesign,
-                 settings: IntegratorSettings | None = None, *, fast: bool = True):
-        """``fast=False`` is the implementation before the compiled DAE (the in-process
-        DAE, IDAS restarted at every output interval, ordinary Function calls, no memo),
-        kept for the benchmark and the tests that show both give the same gait."""
+                 settings: IntegratorSettings | None = None):
         self.model = model
-        self.fast = fast
-        self.max_run = 32 if fast else 1
+        #: the longest IDAS run, in output intervals (it is restarted after every event)
+        self.max_run = 32
         # event checks between the outputs: each IDAS run reports SUB_OUTPUTS states per
         # output interval (IDAS interpolates them from its own polynomial, nearly free),
         # so an event is found on an interval 1/8 as long and located in one or two runs
-        self.sub = SUB_OUTPUTS if fast else 1
+        self.sub = SUB_OUTPUTS
         self.gait_design = design
         self.settings = settings or IntegratorSettings()
         self.gc = GaitConstraints(model, design)
-        # IDAS runs over up to max_run output intervals and is restarted after every event
-        # and injection.  To start each run from an exactly consistent point without IDACalcIC (whose line search
-        # fails on near-singular but consistent states), integrate the deviation
+        # To start each run from an exactly consistent point without IDACalcIC (whose line
+        # search fails on near-singular but consistent states), integrate the deviation
         #     x(s) = x0 + s h f0 + y(s),   s in [0, 1],   f0 = (dq0, ddq0),
         # so y(0) = 0 and y'(0) = 0 are consistent by construction.
-        fns = design_functions(self.gc, compile=fast)
+        fns = design_functions(self.gc)
         self._dae, self._design_values = fns.dae, fns.values
-        self._grids: dict[int, ca.Function] = {}
+        self._grids: dict[int, codegen.BufferedCall] = {}
         self._zeros = np.zeros(10)
         self._events = fns.events
         self._event_maps: dict[int, codegen.BufferedCall] = {}
         self._ddq_fn = fns.ddq
         # single-state calls through buffers (0.3 µs of call overhead instead of ~25 µs)
-        self._call = codegen.BufferedCall if fast else codegen.PlainCall
-        self._ddq_call = self._call(fns.ddq)
-        self._events_one = self._call(fns.events)
-        self._monitor = self._call(fns.monitor)       # (q, dq) -> [m]
-        self._energy = self._call(fns.energy)         # (q, dq) -> [V]
-        self._direction = self._call(fns.direction)   # q -> [δ]
-        self._mass = self._call(fns.mass)             # q -> [D, by columns]
-        self._memo: dict | None = {} if fast else None
-        if fast:        # the runs' sizes (a power of two of output intervals, sub states each)
-            for n in [1] + [self.sub << j for j in range(self.max_run.bit_length())]:
-                self._grids[n] = self._call(self._integrator(n))
-                if n > 1:
-                    self._event_maps[n] = self._call(self._events.map(n))
+        call = codegen.BufferedCall
+        self._ddq_call = call(fns.ddq)
+        self._events_one = call(fns.events)
+        self._monitor = call(fns.monitor)       # (q, dq) -> [m]
+        self._energy = call(fns.energy)         # (q, dq) -> [V]
+        self._direction = call(fns.direction)   # q -> [δ]
+        self._mass = call(fns.mass)             # q -> [D, by columns]
+        self._memo: dict = {}
+        # the runs' sizes (a power of two of output intervals, sub states each)
+        for n in [1] + [self.sub << j for j in range(self.max_run.bit_length())]:
+            self._grids[n] = call(self._integrator(n))
+            if n > 1:
+                self._event_maps[n] = call(self._events.map(n))
+
+    def monitor_value(self, q: np.ndarray, dq: np.ndarray) -> float:
+        """The swing-leg singularity measure m at (q, dq) (``GaitConstraints.swing_monitor``)."""
+        return float(self._monitor(q, dq)[0][0])
+
+    def energy_value(self, q: np.ndarray, dq: np.ndarray) -> float:
+        """The total energy V = K + P at (q, dq) [J]."""
+        return float(self._energy(q, dq)[0][0])
 
     def _ddq(self, x: np.ndarray) -> list[np.ndarray]:
         """[the consistent ddq at the state x] (the linear stabilised rows solved)."""
@@ -119,12 +122,12 @@ class GaitDesigner:
                                     "max_num_steps": 20000, "disable_internal_warnings": True,
                                     "show_eval_warnings": False})
 
-    def _integrate_outputs(self, x: np.ndarray, h: float, n: int) -> np.ndarray:
+    def integrate_outputs(self, x: np.ndarray, h: float, n: int) -> np.ndarray:
         """The states after 1..n intervals of length h, by one IDAS run (columns).
         IDAS is not restarted at the outputs, which is what makes a step fast: a restart
         costs the order and step-size ramp-up of BDF (about 10x for 2 ms intervals)."""
         if n not in self._grids:
-            self._grids[n] = self._call(self._integrator(n))
+            self._grids[n] = codegen.BufferedCall(self._integrator(n))
         z0 = self._ddq(x)[0]
         if not np.all(np.isfinite(z0)):
             raise StepFailed("singular algebraic system")
@@ -139,20 +142,18 @@ class GaitDesigner:
         frac = np.arange(1, n + 1) / n
         return x[:, None] + n * h * f0[:, None] * frac[None, :] + xf.reshape(n, 10).T
 
-    def _integrate(self, x: np.ndarray, h: float) -> np.ndarray:
+    def integrate(self, x: np.ndarray, h: float) -> np.ndarray:
         """The state after one interval of length h (a fresh IDAS run).  Memoised on (x, h):
         locating an event asks for the same runs again (the interval's end, the located
         point, a second candidate event on the same interval), and an IDAS run is
         deterministic, so a repeat is the same numbers without the run."""
-        if self._memo is None:
-            return self._integrate_outputs(x, h, 1)[:, 0]
         key = (x.tobytes(), float(h))
         hit = self._memo.get(key)
         if hit is None:
             if len(self._memo) > 256:
                 self._memo.clear()
             try:
-                hit = self._integrate_outputs(x, h, 1)[:, 0]
+                hit = self.integrate_outputs(x, h, 1)[:, 0]
             except StepFailed as exc:
                 hit = exc
             self._memo[key] = hit
@@ -160,24 +161,21 @@ class GaitDesigner:
             raise hit
         return hit.copy()
 
-    def _seed(self, x: np.ndarray, h: float, x_end: np.ndarray) -> None:
-        """Tell the memo of :meth:`_integrate` that the run of length h from x ends at x_end
+    def seed(self, x: np.ndarray, h: float, x_end: np.ndarray) -> None:
+        """Tell the memo of :meth:`integrate` that the run of length h from x ends at x_end
         (a state a longer run has already passed through)."""
-        if self._memo is not None:
-            self._memo[(x.tobytes(), float(h))] = x_end.copy()
+        self._memo[(x.tobytes(), float(h))] = x_end.copy()
 
-    def _event_values(self, x: np.ndarray) -> np.ndarray:
+    def event_values(self, x: np.ndarray) -> np.ndarray:
         """x_e, y_e, q4, m, hip height (one state, or a row per column of states)."""
         if x.ndim == 1:
             return self._events_one(x)[0]
         n = x.shape[1]
-        if self._memo is None:
-            return np.array(self._events(x)).T
         if n not in self._event_maps:                  # a buffered map per width
-            self._event_maps[n] = self._call(self._events.map(n))
+            self._event_maps[n] = codegen.BufferedCall(self._events.map(n))
         return self._event_maps[n](x.ravel(order="F"))[0].reshape(n, 5)
 
-    def _locate(self, x: np.ndarray, h_hi: float, g, g_tol: float = 0.0) -> float:
+    def locate(self, x: np.ndarray, h_hi: float, g, g_tol: float = 0.0) -> float:
         """Smallest h in (0, h_hi] with g(state(h)) >= 0, given g(state(0)) < 0; an IDAS
         failure counts as "past the event" (the solution ceases to exist beyond an impasse).
 
@@ -189,7 +187,7 @@ class GaitDesigner:
         ten."""
         def g_at(h: float) -> float | None:
             try:
-                return g(self._integrate(x, h))
+                return g(self.integrate(x, h))
             except StepFailed:
                 return None
         tol = self.settings.event_tol
@@ -197,7 +195,7 @@ class GaitDesigner:
         h = self._newton_event(x, h_hi, g, g0, tol, g_tol)
         return h if h is not None else first_crossing(g_at, h_hi, g0, tol, g_tol)
 
-    def _hermite_state(self, xa: np.ndarray, xb: np.ndarray, fa: np.ndarray, fb: np.ndarray,
+    def hermite_state(self, xa: np.ndarray, xb: np.ndarray, fa: np.ndarray, fb: np.ndarray,
                        h: float, tau: float) -> np.ndarray:
         """The state at tau in [0, h] on the cubic Hermite interpolant between two states of
         one IDAS run h apart, with their rates fa, fb from the DAE."""
@@ -206,7 +204,7 @@ class GaitDesigner:
         h01, h11 = u * u * (3 - 2 * u), u * u * (u - 1)
         return h00 * xa + h10 * h * fa + h01 * xb + h11 * h * fb
 
-    def _locate_between(self, xa: np.ndarray, xb: np.ndarray, h: float,
+    def locate_between(self, xa: np.ndarray, xb: np.ndarray, h: float,
                         g) -> tuple[float, np.ndarray]:
         """The first crossing of g (g(xa) < 0 <= g(xb)) between two states of one IDAS run
         h apart (an eighth of an output step or less), and the state there, with one IDAS
@@ -217,58 +215,58 @@ class GaitDesigner:
         time derivative) move it onto the root, within ``event_tol`` on its far side
         (g >= 0).  None when IDAS fails: the caller locates by runs alone."""
         tol = self.settings.event_tol
-        t, x_h = self._hermite_root(xa, xb, h, g)
+        t, x_h = self.hermite_root(xa, xb, h, g)
         if t == 0.0:
             return t, x_h
         try:
-            x = self._integrate(xa, t)
+            x = self.integrate(xa, t)
         except StepFailed:
             return None
-        f, eps = self._flow(x), 1e-7
-        df = (self._flow(x + eps * f) - self._flow(x - eps * f)) / (2 * eps)
+        f, eps = self.flow(x), 1e-7
+        df = (self.flow(x + eps * f) - self.flow(x - eps * f)) / (2 * eps)
         delta = 0.0
         for _ in range(4):
             xd = x + delta * f + 0.5 * delta * delta * df
             gd = g(xd)
-            if gd >= 0 and abs(gd / self._rate(g, xd)) <= 0.5 * tol:
+            if gd >= 0 and abs(gd / self.rate(g, xd)) <= 0.5 * tol:
                 return t + delta, xd
-            delta += -gd / self._rate(g, xd) + 0.25 * tol
+            delta += -gd / self.rate(g, xd) + 0.25 * tol
         return None
 
-    def _hermite_root(self, xa: np.ndarray, xb: np.ndarray, h: float,
+    def hermite_root(self, xa: np.ndarray, xb: np.ndarray, h: float,
                       g) -> tuple[float, np.ndarray]:
         """The first root of g (g(xa) < 0 <= g(xb); else 0) on the cubic Hermite
         interpolant of two states of one IDAS run h apart, and the interpolated state
-        there: within about 1e-8 s and 1e-8 of the solution's (see :meth:`_locate_between`)."""
-        fa, fb = (self._flow(x) for x in (xa, xb))
+        there: within about 1e-8 s and 1e-8 of the solution's (see :meth:`locate_between`)."""
+        fa, fb = (self.flow(x) for x in (xa, xb))
         g_a = g(xa)
         if not g_a < 0:
             return 0.0, xa.copy()
-        t = first_crossing(lambda tau: g(self._hermite_state(xa, xb, fa, fb, h, tau)), h, g_a,
+        t = first_crossing(lambda tau: g(self.hermite_state(xa, xb, fa, fb, h, tau)), h, g_a,
                            self.settings.event_tol)
-        return t, self._hermite_state(xa, xb, fa, fb, h, t)
+        return t, self.hermite_state(xa, xb, fa, fb, h, t)
 
-    def _flow(self, x: np.ndarray) -> np.ndarray:
+    def flow(self, x: np.ndarray) -> np.ndarray:
         """dx/dt = (dq, ddq) of the DAE at a state."""
         return np.concatenate((x[5:], self._ddq(x)[0]))
 
-    def _rate(self, g, x: np.ndarray, eps: float = 1e-7) -> float:
+    def rate(self, g, x: np.ndarray, eps: float = 1e-7) -> float:
         """dg/dt at the state x along the DAE's solution (central difference along ẋ)."""
-        f = self._flow(x)
+        f = self.flow(x)
         return (g(x + eps * f) - g(x - eps * f)) / (2 * eps)
 
     def _newton_event(self, x, h_hi, g, g0, tol, g_tol) -> float | None:
-        """The event by Hermite start and safeguarded Newton (see :meth:`_locate`), or None
+        """The event by Hermite start and safeguarded Newton (see :meth:`locate`), or None
         to fall back."""
         def state_at(t: float):
             try:
-                return self._integrate(x, t)
+                return self.integrate(x, t)
             except StepFailed:
                 return None
-        return newton_crossing(state_at, g, lambda xx: self._rate(g, xx), x, g0, h_hi, tol,
+        return newton_crossing(state_at, g, lambda xx: self.rate(g, xx), x, g0, h_hi, tol,
                                g_tol)
 
-    def _jump_for_energy(self, q: np.ndarray, dq: np.ndarray, energy: float,
+    def jump_for_energy(self, q: np.ndarray, dq: np.ndarray, energy: float,
                          sign: float) -> np.ndarray:
         """The jump sign·u·δ (u >= 0) along the injection direction that adds ``energy`` J:
         ΔV = u (δᵀD dq) sign + u² (δᵀD δ)/2, solved for u."""
@@ -278,14 +276,14 @@ class GaitDesigner:
         u = (-sign * a + math.sqrt(max(a * a + 2 * b * energy, 0.0))) / b
         return sign * u * delta
 
-    def _growth_sign(self, q: np.ndarray, dq: np.ndarray) -> float:
+    def growth_sign(self, q: np.ndarray, dq: np.ndarray) -> float:
         """The sign of a jump along δ that makes |m| grow (away from the impasse)."""
         delta = self._direction(q)[0]
         eps = 1e-6 * max(1.0, float(np.linalg.norm(dq)))
         m_plus = abs(float(self._monitor(q, dq + eps * delta)[0][0]))
         return 1.0 if m_plus >= abs(float(self._monitor(q, dq - eps * delta)[0][0])) else -1.0
 
-    def _injection(self, q: np.ndarray, dq: np.ndarray, policy: InjectionPolicy,
+    def injection_jump(self, q: np.ndarray, dq: np.ndarray, policy: InjectionPolicy,
                    kind: str) -> np.ndarray:
         """The velocity jump c·δ for an injection of the given kind (not ``fewest``'s
         mid-step jumps, which :mod:`gaitopt.design.lookahead` chooses)."""
@@ -293,10 +291,10 @@ class GaitDesigner:
         if kind == "start":
             delta = np.array(self.gc.injection_direction(q)).ravel()
             vy = float(m.swing_foot_velocity(q, delta)[1])
-            return self._jump_for_energy(q, dq, policy.start_energy, 1.0 if vy >= 0 else -1.0)
-        sign = self._growth_sign(q, dq)
+            return self.jump_for_energy(q, dq, policy.start_energy, 1.0 if vy >= 0 else -1.0)
+        sign = self.growth_sign(q, dq)
         if policy.policy == "fixed_energy":
-            return self._jump_for_energy(q, dq, policy.energy, sign)
+            return self.jump_for_energy(q, dq, policy.energy, sign)
         delta = self._direction(q)[0]
 
         def mon(c: float) -> float:
@@ -331,11 +329,11 @@ class GaitDesigner:
 
     def _design(self, q0, dq0, policy: InjectionPolicy | None, schedule=None) -> Gait:
         wall0 = time.perf_counter()
-        if self._memo is not None:
-            self._memo.clear()        # repeats are reused within a step, never across calls
+        self._memo.clear()            # repeats are reused within a step, never across calls
         q0 = np.asarray(q0, float)
         dq0 = np.zeros(5) if dq0 is None else np.asarray(dq0, float)
-        run = StepRun(self, q0, dq0, policy or InjectionPolicy(), schedule)
+        run = StepRun(self, q0, dq0, policy or InjectionPolicy(), schedule,
+                      look_ahead=choose_injections)
         run.run()
         gait = self._assemble(np.array(run.ts), np.array(run.xs), run.injections, run.heel,
                               run.status, run.reason)
@@ -345,7 +343,7 @@ class GaitDesigner:
         return gait
 
     # ---------------------------------------------------------------- results
-    def _heel_strike(self, t: float, x: np.ndarray) -> HeelStrike:
+    def heel_strike(self, t: float, x: np.ndarray) -> HeelStrike:
         m = self.model
         q, dq = x[:5], x[5:]
         dq_plus, F, v_old = (np.array(v).ravel() for v in m.impact_full(q, dq))

@@ -75,10 +75,10 @@ class Shooter:
         self.run = run
         self.prior = prior or {}
         self.q, self.dq = run.x[:5].copy(), run.x[5:].copy()
-        self.sign = run.d._growth_sign(self.q, self.dq)
+        self.sign = run.d.growth_sign(self.q, self.dq)
         self.none = replace(run.policy, policy="none")
         self.shots: dict[float, StepRun] = {}
-        self.foot = run.d._event_values(run.x)[:2]
+        self.foot = run.d.event_values(run.x)[:2]
 
     def shoot(self, energy: float, horizon: float | None = None) -> StepRun:
         """The branch with the injection ``energy``, run to its end, or for at most
@@ -86,7 +86,7 @@ class Shooter:
         known = self.shots.get(energy)
         if known is None or (known.status == "horizon" and horizon is None):
             branch = _launch(self.run, self.none,
-                             self.run.d._jump_for_energy(self.q, self.dq, energy, self.sign),
+                             self.run.d.jump_for_energy(self.q, self.dq, energy, self.sign),
                              self._predicted_arc(energy))
             if horizon is not None and branch.t + horizon < branch.horizon:
                 branch.horizon = branch.t + horizon
@@ -195,7 +195,7 @@ def _descend(sh: Shooter, start: float) -> tuple[StepRun, float] | None:
         b = sh.shoot(energy, p.lookahead_horizon)
         if b.status != "impasse":
             return None
-        x, y = (float(v) for v in d._event_values(b.x)[:2])
+        x, y = (float(v) for v in d.event_values(b.x)[:2])
         if x <= x_now:
             return None
         if x >= x_land:
@@ -243,7 +243,7 @@ def _hug(run: StepRun, arc: float | None = None) -> StepRun | None:
     d, p = run.d, run.policy
     run.settle()
     try:
-        jump = d._injection(run.x[:5], run.x[5:], replace(p, policy="restore_monitor"),
+        jump = d.injection_jump(run.x[:5], run.x[5:], replace(p, policy="restore_monitor"),
                             "impasse")
     except StepFailed:
         return None

@@ -14,7 +14,8 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from gaitopt.design.constraint_functions import GaitDesign
-from gaitopt.design.dae import GaitDesigner, InjectionPolicy, IntegratorSettings
+from gaitopt.design.dae import GaitDesigner
+from gaitopt.design.settings import InjectionPolicy, IntegratorSettings
 from gaitopt.core.gait import Gait
 from gaitopt.model.biped import BipedModel
 

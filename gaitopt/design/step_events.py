@@ -21,7 +21,8 @@ class StepFailed(Exception):
 
 class StepEvents:
     """Locating and handling events; mixed into :class:`~gaitopt.design.step_run.StepRun`
-    (whose state — d, s, policy, t, x, ts, xs, lifted, pending — it uses)."""
+    (whose state — d, s, policy, t, x, ts, xs, lifted, pending, look_ahead_strategy — it
+    uses)."""
 
     def event(self, candidates: list[str], h: float, x_end: np.ndarray | None = None) -> bool:
         """Locate the earliest candidate event on this interval and handle it; with
@@ -30,7 +31,7 @@ class StepEvents:
         at the interpolant's root (module docstring)."""
         d = self.d
         if self.lazy and x_end is not None and candidates == ["impasse"]:
-            h_ev, x_ev = d._hermite_root(self.x, x_end, h, self._event_function("impasse"))
+            h_ev, x_ev = d.hermite_root(self.x, x_end, h, self._event_function("impasse"))
             if h_ev > 0:
                 self.pending = (self.t, self.x, h, x_end)
                 return self._handle(h_ev, "impasse", x_ev)
@@ -54,9 +55,9 @@ class StepEvents:
     def _event_function(self, kind: str):
         """g(x) of an event kind: it crosses 0 upwards at the event."""
         d, thr = self.d, self.policy.monitor_threshold
-        return {"impasse": lambda xx: thr - abs(d._event_values(xx)[3]),
-                "knee": lambda xx: -d._event_values(xx)[2],
-                "ground": lambda xx: -d._event_values(xx)[1]}[kind]
+        return {"impasse": lambda xx: thr - abs(d.event_values(xx)[3]),
+                "knee": lambda xx: -d.event_values(xx)[2],
+                "ground": lambda xx: -d.event_values(xx)[1]}[kind]
 
     def _locate_event(self, x0: np.ndarray, candidates: list[str], h: float,
                       x_end: np.ndarray | None) -> tuple[float, str, np.ndarray]:
@@ -65,19 +66,19 @@ class StepEvents:
         d, s = self.d, self.s
         tols = {"impasse": s.impasse_tol * self.policy.monitor_threshold}
         if x_end is not None:
-            found = [(d._locate_between(x0, x_end, h, self._event_function(c)), c)
+            found = [(d.locate_between(x0, x_end, h, self._event_function(c)), c)
                      for c in candidates]
             if all(r is not None for r, _ in found):
                 return min(((r[0], c, r[1]) for r, c in found), key=lambda v: v[0])
-            d._seed(x0, h, x_end)
-        h_ev, kind = sorted((d._locate(x0, h, self._event_function(c), tols.get(c, 0.0)), c)
+            d.seed(x0, h, x_end)
+        h_ev, kind = sorted((d.locate(x0, h, self._event_function(c), tols.get(c, 0.0)), c)
                             for c in candidates)[0]
-        return h_ev, kind, d._integrate(x0, h_ev)
+        return h_ev, kind, d.integrate(x0, h_ev)
 
     def _handle(self, h_ev: float, kind: str, x_ev: np.ndarray) -> bool:
         """The event of ``kind`` at h_ev from here (state x_ev): recorded and handled."""
         thr = self.policy.monitor_threshold
-        e_ev = self.d._event_values(x_ev)
+        e_ev = self.d.event_values(x_ev)
         if kind == "impasse" and abs(e_ev[3]) > 2 * thr:
             return self.stop("integrator_failure",
                              f"IDAS failed at t = {self.t + h_ev:.6f} s away from an impasse "
@@ -98,7 +99,7 @@ class StepEvents:
         if e[0] <= 0:
             return self.stop("foot_scuff", f"swing foot touched the ground behind the stance "
                              f"foot (x_e = {e[0]:.3f} m) at t = {self.t:.4f} s")
-        self.heel = self.d._heel_strike(self.t, self.x)
+        self.heel = self.d.heel_strike(self.t, self.x)
         return self.stop("heel_strike", f"heel strike at t = {self.t:.6f} s, x_e = {e[0]:.4f} m")
 
     def impasse(self, e: np.ndarray) -> bool:
@@ -121,10 +122,13 @@ class StepEvents:
         return False
 
     def look_ahead(self) -> bool:
-        """``fewest``: from this impasse on, the injections are chosen by shooting the rest
-        of the step (:func:`gaitopt.design.lookahead.choose_injections`)."""
-        from gaitopt.design.lookahead import choose_injections
-        chain = choose_injections(self)
+        """``fewest``: from this impasse on, the injections are chosen by the run's
+        look-ahead strategy, which shoots the rest of the step
+        (:func:`gaitopt.design.lookahead.choose_injections`)."""
+        if self.look_ahead_strategy is None:
+            raise StepFailed("the fewest policy needs a look-ahead strategy (StepRun's "
+                             "look_ahead)")
+        chain = self.look_ahead_strategy(self)
         self.adopt(chain[-1])
         self.n_impasse = sum(1 for i in self.injections if i.kind == "impasse")
         return True

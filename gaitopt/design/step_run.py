@@ -2,8 +2,11 @@
 
 :class:`StepRun` holds the state of one integration of the constraint-function DAE
 (:class:`~gaitopt.design.dae.GaitDesigner` supplies the IDAS runs, the event values and
-the injections) and advances it until heel strike or a stop.  At every check (8 per
-output interval in the fast implementation, one in the previous) it watches, in this
+the injections through its public methods) and advances it until heel strike or a stop.
+What it does at an impasse under the ``fewest`` policy is a strategy passed in
+(``look_ahead``: :func:`gaitopt.design.lookahead.choose_injections`), so this module does
+not import the look-ahead that drives it.  At every check (8 per output interval) it
+watches, in this
 order: the impasse (|m| below the policy's threshold, or an IDAS failure, which counts
 as past an impasse), swing-knee hyperextension (q4 < 0) and ground contact of the swing
 foot after it has lifted; the earliest is located by root finding and handled (heel
@@ -17,15 +20,25 @@ import math
 
 import numpy as np
 
+from typing import Callable
+
 from gaitopt.core.gait import HeelStrike, Injection
 from gaitopt.design.step_events import StepEvents, StepFailed
+
+__all__ = ["StepRun", "StepFailed"]
 
 
 class StepRun(StepEvents):
     """The mutable state of one designed step; :meth:`run` drives it to its end."""
 
-    def __init__(self, designer, q0: np.ndarray, dq0: np.ndarray, policy, schedule=None):
+    def __init__(self, designer, q0: np.ndarray, dq0: np.ndarray, policy, schedule=None,
+                 look_ahead: Callable[["StepRun"], list["StepRun"]] | None = None):
+        """``designer``: the IDAS runs and event values (a
+        :class:`~gaitopt.design.dae.GaitDesigner`); ``schedule``: given injections
+        (replay); ``look_ahead``: the ``fewest`` policy's choice of injections from an
+        impasse, a chain of branches of this run whose last is adopted."""
         self.d, self.policy, self.s = designer, policy, designer.settings
+        self.look_ahead_strategy = look_ahead
         self.schedule = list(schedule or [])       # given injections (replay), by time
         self.stats = {"shots": 0}                  # shared with every branch (look-ahead)
         self.x = np.r_[q0, dq0]
@@ -34,14 +47,13 @@ class StepRun(StepEvents):
         self.injections: list[Injection] = []
         self.status, self.reason = "max_time", f"no heel strike within {self.s.max_time} s"
         self.heel: HeelStrike | None = None
-        self.foot_start = designer._event_values(self.x)[:2]
+        self.foot_start = designer.event_values(self.x)[:2]
         self.foot0 = self.foot_start[1]
         # the foot has lifted once it is this high: above its start and above the ground
         # (a foot that starts below the ground has not lifted until it is out of it)
         self.lift_level = max(self.foot0, 0.0) + self.s.lift_height
         self.lifted, self.n_impasse = False, 0
-        self.m_last = designer._event_values(self.x)[3]
-        self.run_length = 1                        # output intervals (fast=False)
+        self.m_last = designer.event_values(self.x)[3]
         self.run_time = self.s.output_step         # seconds (fast)
         self.horizon = self.s.max_time             # the run ends here at the latest [s]
         self.lazy, self.pending = False, None       # see gaitopt.design.step_events
@@ -57,27 +69,26 @@ class StepRun(StepEvents):
 
     def inject(self, kind: str) -> None:
         """A velocity jump of the swing leg (eq. 3.17's direction) set by the policy."""
-        self.apply_jump(self.d._injection(self.x[:5], self.x[5:], self.policy, kind), kind)
+        self.apply_jump(self.d.injection_jump(self.x[:5], self.x[5:], self.policy, kind), kind)
 
     def apply_jump(self, jump: np.ndarray, kind: str) -> None:
         """Add ``jump`` to the velocities now, recorded as an injection with its ΔV."""
         d = self.d
         q, dq = self.x[:5], self.x[5:]
-        m_before = float(d._monitor(q, dq)[0][0])
-        V_before = float(d._energy(q, dq)[0][0])
+        m_before, V_before = d.monitor_value(q, dq), d.energy_value(q, dq)
         x = np.concatenate((q, dq + jump))
         self.injections.append(Injection(
-            t=float(self.t), dV=float(d._energy(q, x[5:])[0][0]) - V_before,
+            t=float(self.t), dV=d.energy_value(q, x[5:]) - V_before,
             dq_jump=tuple(jump), kind=kind, monitor_before=m_before,
-            monitor_after=float(d._monitor(q, x[5:])[0][0])))
+            monitor_after=d.monitor_value(q, x[5:])))
         self.record(self.t, x)
-        self.m_last, self.run_length = self.injections[-1].monitor_after, 1
-        if d.sub > 1:          # plan the first run from the rate of m right after the jump
-            m = abs(self.m_last)
-            dm = d._rate(lambda xx: abs(float(d._event_values(xx)[3])), x)
-            self.set_run(m, -2 * m * dm)
-            # m can fall faster than it starts
-            self.run_time = min(self.run_time, 2 * self.s.output_step)
+        self.m_last = self.injections[-1].monitor_after
+        # plan the first run from the rate of m right after the jump
+        m = abs(self.m_last)
+        dm = d.rate(lambda xx: abs(float(d.event_values(xx)[3])), x)
+        self.set_run(m, -2 * m * dm)
+        # m can fall faster than it starts
+        self.run_time = min(self.run_time, 2 * self.s.output_step)
 
     def branch(self, policy) -> "StepRun":
         """A copy of this run from where it stands, to be advanced with ``policy`` (the
@@ -104,7 +115,7 @@ class StepRun(StepEvents):
             self.advance_to_end()
             return
         try:
-            ev = self.d._event_values(self.x)
+            ev = self.d.event_values(self.x)
             if (float(self.d.model.kinetic_energy(self.x[:5], self.x[5:])) < 1e-12
                     or abs(ev[3]) < self.policy.monitor_threshold):
                 self.inject("start")
@@ -123,17 +134,13 @@ class StepRun(StepEvents):
             self.status, self.reason = "injection_failed", f"at t = {self.t:.6f} s: {exc}"
 
     def advance(self) -> bool:
-        """Several output intervals (up to the designer's ``max_run``) by one IDAS run;
-        True when the step has ended.
+        """Up to the designer's ``max_run`` output intervals by one IDAS run (:meth:`scan`),
+        or the short interval to the next scheduled injection; True when the step has ended.
 
-        The event checks are those of :meth:`after_interval`, made on every output and, with
-        the designer's ``sub`` > 1, on ``sub`` states between outputs (:meth:`scan`).  The
-        run length is planned from the trend of |m| (:meth:`plan_run`), because a run that
-        goes past an impasse fails, and a failed IDAS run is costly (about 5-10 ms of
-        convergence failures); a run that fails anyway is halved (fast) or redone interval
-        by interval."""
-        s = self.s
-        h = s.output_step
+        The run length is planned from the trend of |m| (:meth:`plan_run`), because a run
+        that goes past an impasse fails, and a failed IDAS run is costly (about 5-10 ms of
+        convergence failures); a run that fails anyway is halved."""
+        h = self.s.output_step
         horizon = self.horizon
         if self.schedule:
             if self.schedule[0].t <= self.t + 1e-12:
@@ -143,26 +150,7 @@ class StepRun(StepEvents):
             horizon = min(horizon, self.schedule[0].t)
             if horizon - self.t < h:
                 return self.advance_one(horizon - self.t)
-        if self.d.sub > 1:
-            return self.scan(min(self.run_time, self.d.max_run * h, horizon - self.t))
-        left = int((horizon - self.t) / h + 1e-9)
-        n = min(self.run_length, self.d.max_run, left)
-        n = 1 << (n.bit_length() - 1) if n >= 1 else 0
-        if n <= 1:
-            return self.advance_one()
-        try:
-            xs = self.d._integrate_outputs(self.x, h, n)
-        except StepFailed:
-            self.run_length = 1
-            return self.advance_one()
-        es = self.d._event_values(xs)
-        for k in range(n):
-            jumps = len(self.injections)
-            if self.after_interval(xs[:, k], es[k], False, h):
-                return True
-            if len(self.injections) != jumps:
-                return False       # the state jumped: the rest of this run is stale
-        return False
+        return self.scan(min(self.run_time, self.d.max_run * h, horizon - self.t))
 
     def scan(self, length: float) -> bool:
         """A run of ``length`` seconds by one IDAS run, with outputs at most an output step
@@ -177,14 +165,13 @@ class StepRun(StepEvents):
         hm = length / n                         # the output interval of this run
         hs = hm / k
         try:
-            xs = d._integrate_outputs(self.x, hs, n * k)
+            xs = d.integrate_outputs(self.x, hs, n * k)
         except StepFailed:
             if length > 0.01 * self.s.output_step:  # a shorter run, from the same point
                 self.run_time = 0.5 * length
                 return False
-            self.run_length = 1
             return self.advance_one()
-        es = d._event_values(xs)
+        es = d.event_values(xs)
         first = self.first_candidate(es, k)
         t0 = self.t
         if self.record_outputs(xs, es, np.arange(k - 1, n * k if first is None else first, k),
@@ -234,16 +221,8 @@ class StepRun(StepEvents):
         hits = self.event_masks(np.asarray(e1)[None, :], self.lifted)
         return [kind for kind, hit in zip(("impasse", "knee", "ground"), hits) if hit[0]]
 
-    def plan_run(self, m_prev: float, m_now: float, dt: float | None = None) -> None:
-        """Plan the next run from |m| at the last two outputs.  ``dt`` None (fast=False):
-        they are an output interval apart, and the run is half the linear prediction of the
-        intervals before |m| reaches the threshold (``run_length``).  With ``dt`` (the states
-        between outputs of the fast implementation), see :meth:`set_run`."""
-        thr = self.policy.monitor_threshold
-        if dt is None:
-            self.run_length = (self.d.max_run if m_now >= m_prev
-                               else int(0.5 * (m_now - thr) / (m_prev - m_now)))
-            return
+    def plan_run(self, m_prev: float, m_now: float, dt: float) -> None:
+        """Plan the next run from |m| at two states ``dt`` apart (see :meth:`set_run`)."""
         self.set_run(m_now, (m_prev ** 2 - m_now ** 2) / dt)
 
     def set_run(self, m: float, rate: float) -> None:
@@ -263,8 +242,8 @@ class StepRun(StepEvents):
         s = self.s
         h = min(s.output_step if h is None else h, self.horizon - self.t)
         try:
-            x1 = self.d._integrate(self.x, h)
-            e1, failed = self.d._event_values(x1), False
+            x1 = self.d.integrate(self.x, h)
+            e1, failed = self.d.event_values(x1), False
         except StepFailed:
             x1, e1, failed = None, None, True
         return self.after_interval(x1, e1, failed, h)
@@ -276,7 +255,6 @@ class StepRun(StepEvents):
         candidates = self.candidates(e1, failed)
         if candidates:
             return self.event(candidates, h)
-        self.plan_run(abs(self.m_last), abs(e1[3]))
         self.m_last = e1[3]
         self.record(self.t + h, x1)
         if self.stops(e1):

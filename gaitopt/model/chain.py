@@ -157,7 +157,7 @@ def joint_map(model: ChainModel) -> tuple[ca.Function, np.ndarray]:
     forces on θ (constant: the angles are linear in θ)."""
     n = model.n
     th = ca.SX.sym("theta", n)
-    alpha = [model._omega_sign(i) * th[i] for i in range(n)]
+    alpha = [model.omega_sign(i) * th[i] for i in range(n)]
     phi = ca.vertcat(alpha[0], *[alpha[k + 1] - alpha[k] for k in range(n - 1)])
     B = np.array(ca.DM(ca.jacobian(phi, th))).T
     return ca.Function("chain_joint_angles", [th], [phi]), B
@@ -259,7 +259,7 @@ class ChainModel:
             r = cc - point
             L += m * (r[0] * v[1] - r[1] * v[0])
         for i, I in enumerate(inert):
-            L += I * self._omega_sign(i) * dth[i]
+            L += I * self.omega_sign(i) * dth[i]
         self.angular_momentum = ca.Function("chain_angular_momentum", [th, dth, point], [L],
                                             ["theta", "dtheta", "point"], ["L"])
         # impact: the free chain (θ, base), plastic contact at the swing foot (eq. 2.46)
@@ -287,9 +287,20 @@ class ChainModel:
         self.transition = ca.Function("chain_transition", [thm, dthm],
                                       [ca.mtimes(R, thm), ca.mtimes(R, dth_plus)],
                                       ["theta", "dtheta_minus"], ["theta_plus", "dtheta_plus"])
+        # the robot interface (gaitopt.model.robot): the same names as BipedModel's
+        self.impact_full = self.impact
+        self.joint_positions = self.joint_points
+        self.name, self.source = spec.name, spec.source
+        side = ["stance "] * len(spec.leg) + ([""] if spec.torso else []) + ["swing "] * len(spec.leg)
+        self.coordinate_names = tuple(f"{w}{k.name}" for w, k in zip(side, spec.links))
+        self.joint_names = ("stance ankle",) + tuple(
+            f"{a}/{b}" for a, b in zip(self.coordinate_names, self.coordinate_names[1:]))
+        self.actuated = spec.actuated or (False,) + (True,) * (n - 1)
+        _, B = joint_map(self)
+        self.input_matrix = B[:, [k for k, on in enumerate(self.actuated) if on]]
 
     # ----------------------------------------------------------- geometry
-    def _omega_sign(self, i: int) -> float:
+    def omega_sign(self, i: int) -> float:
         """Counter-clockwise angular velocity of link i is -dθ_i for links pointing up
         (stance leg, torso) and +dθ_i for links pointing down (swing leg)."""
         return -1.0 if i < self._n_up else 1.0

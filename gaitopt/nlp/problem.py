@@ -90,6 +90,10 @@ class _IterationProgress(ca.Callback):
         return [0]
 
 
+#: Ipopt's return statuses that mean it converged (to its tolerances or its acceptable ones).
+IPOPT_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
 @dataclass(frozen=True)
 class NLPResult:
     """What one solve returns.
@@ -105,6 +109,7 @@ class NLPResult:
         w: the solution vector (for warm starts).
         build_time_s, solve_time_s: wall times [s].
         targets: the parameter values solved for (step_length, speed).
+        multipliers: Ipopt's (lam_g, lam_x) at the solution (for warm starts).
     """
 
     gait: Gait
@@ -118,6 +123,13 @@ class NLPResult:
     build_time_s: float
     solve_time_s: float
     targets: dict = field(default_factory=dict)
+    multipliers: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+
+    @property
+    def ipopt_converged(self) -> bool:
+        """Ipopt converged (:data:`IPOPT_CONVERGED`), whether or not the verification
+        passed (``success`` needs both)."""
+        return self.ipopt_status in IPOPT_CONVERGED
 
 
 class GaitNLP:
@@ -301,9 +313,9 @@ class GaitNLP:
                         iterations=int(st.get("iter_count", -1)), objective=float(sol["f"]),
                         verification=ver, worst_constraint=worst, w=w,
                         build_time_s=self.build_time_s, solve_time_s=solve_time,
-                        targets={"step_length": float(p[0]), "speed": float(p[1])})
-        object.__setattr__(res, "_lam", (np.array(sol["lam_g"]).ravel(),
-                                         np.array(sol["lam_x"]).ravel()))
+                        targets={"step_length": float(p[0]), "speed": float(p[1])},
+                        multipliers=(np.array(sol["lam_g"]).ravel(),
+                                     np.array(sol["lam_x"]).ravel()))
         return res
 
     def with_slacks(self, w: np.ndarray) -> np.ndarray:

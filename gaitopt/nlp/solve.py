@@ -32,13 +32,13 @@ def continuation(nlp: GaitNLP, start: NLPResult, weight_sets: Sequence[dict[str,
     (primal and dual) from the last converged solution, the first from ``start``: from a
     regularising first stage to the problem's objective, or along a shrinking
     regularisation weight.  ``solve_kw`` go to every :meth:`GaitNLP.solve`."""
-    results, w, lam = [], start.w, start._lam
+    results, w, lam = [], start.w, start.multipliers
     for weights in weight_sets:
         res = nlp.solve(w, lam_g0=lam[0], lam_x0=lam[1], weights=weights, progress=progress,
                         **solve_kw)
         results.append(res)
-        if res.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-            w, lam = res.w, res._lam
+        if res.ipopt_converged:
+            w, lam = res.w, res.multipliers
     return results
 
 
@@ -53,7 +53,7 @@ def solve_stages(nlp: GaitNLP, spec: NLPProblem, w0: np.ndarray,
     if spec.nlp.regularize_first and set(k for k, v in weights.items() if v > 0) != {
             "torque_squared"}:
         first = nlp.solve(w0, progress=progress, weights={"torque_squared": 1.0}, **solve_kw)
-        if first.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+        if first.ipopt_converged:
             res, = continuation(nlp, first, [weights], progress, **solve_kw)
             object.__setattr__(res, "iterations", res.iterations + first.iterations)
             object.__setattr__(res, "solve_time_s", res.solve_time_s + first.solve_time_s)
@@ -100,8 +100,8 @@ def sweep(spec: NLPProblem, model: BipedModel | None = None,
         if progress:
             progress(f"[{k + 1}/{len(spec.sweep.values)}] {par} = {value:.4g}: "
                      f"{res.ipopt_status}, {res.iterations} it, {res.solve_time_s:.2f} s")
-        if res.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-            w, lam = res.w, res._lam
+        if res.ipopt_converged:
+            w, lam = res.w, res.multipliers
         else:
             lam = None
     return nlp, results

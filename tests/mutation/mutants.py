@@ -270,7 +270,7 @@ MUTANTS: tuple[Mutant, ...] = (
            "            if False:\n                raise KeyboardInterrupt from None", DESIGN,
            "Ctrl-C during IDAS taken for a failed step"),
     Mutant("event_between_outputs_unpolished", "gaitopt/design/dae.py",
-           "if gd >= 0 and abs(gd / self._rate(g, xd)) <= 0.5 * tol:", "if gd >= 0:",
+           "if gd >= 0 and abs(gd / self.rate(g, xd)) <= 0.5 * tol:", "if gd >= 0:",
            ("tests/test_event_location.py",),
            "an event between outputs taken at the interpolant's root (1e-8 s off)"),
     Mutant("scan_worker_designs_another_start", "gaitopt/design/start_energy.py",

@@ -83,6 +83,5 @@ class ReproduceContext:
 
     def set_periodic(self, res) -> None:
         self._periodic_done = True
-        if res is not None and res.ipopt_status in ("Solve_Succeeded",
-                                                   "Solved_To_Acceptable_Level"):
+        if res is not None and res.ipopt_converged:
             self.periodic = res.gait
