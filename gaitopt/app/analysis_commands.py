@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 
@@ -131,3 +132,31 @@ def _bar(progress, what: str):
         filled = int(width * done / max(total, 1))
         progress(f"{what} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}")
     return update
+
+
+def cmd_results_doc(args: argparse.Namespace) -> int:
+    """``gaitopt results-doc DIR --out FILE``: docs/results.md from a reproduce folder's
+    summary.json (and a bench file), every number read from them."""
+    import json
+    from gaitopt.app.results_doc import render
+    folder = Path(args.folder)
+    try:
+        io.require_complete(folder, "REPORT.md")        # a finished reproduce folder
+    except SpecError:
+        raise SpecError("not a complete gaitopt reproduce folder (summary.json with a "
+                        "manifest listing REPORT.md); run gaitopt reproduce --out DIR first",
+                        source=str(folder)) from None
+    summary = json.loads((folder / "summary.json").read_text())
+    bench = None
+    if args.bench:
+        try:
+            bench = json.loads(Path(args.bench).read_text())
+        except (OSError, ValueError) as exc:
+            raise SpecError(f"cannot read it as JSON ({exc}); write one with gaitopt bench "
+                            "--out FILE.json", source=args.bench) from None
+        if not isinstance(bench, dict) or not isinstance(bench.get("rows"), list):
+            raise SpecError("not a gaitopt bench result (no 'rows' list); write one with "
+                            "gaitopt bench --out FILE.json", source=args.bench)
+    io.write_text(Path(args.out), render(summary, bench, source=str(args.folder)))
+    print(f"wrote {args.out}")
+    return 0

@@ -329,7 +329,10 @@ def run_bench(progress: Callable[[str], None] | None = None) -> dict:
     walk_ref = _bench_walking(row, model, P, C)
     _bench_robustness(row, walk_ref, C)
     _bench_sweep(row, model, P)
-    return {"rows": row.rows}
+    import datetime
+    import os
+    return {"rows": row.rows, "machine": {"cores": os.cpu_count(),
+                                          "date": datetime.date.today().isoformat()}}
 
 
 def format_table(result: dict) -> str:

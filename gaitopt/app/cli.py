@@ -46,6 +46,8 @@ COMMAND_HELP = {
     "reproduce": ("the report (index.html, REPORT.md), summary.json, every section's files",
                   "gaitopt reproduce --quick --out results"),
     "bench": ("a table on stdout (and JSON with --out)", "gaitopt bench --out bench.json"),
+    "results-doc": ("one Markdown file of tables, every number from the run's files",
+                    "gaitopt results-doc results --bench bench.json --out docs/results.md"),
     "examples": ("nothing, or copies with --copy", "gaitopt examples --copy my-files"),
 }
 #: A --set example that applies to each problem command.
@@ -181,6 +183,14 @@ def _report_commands(sub) -> None:
     p.add_argument("--out", default=None, metavar="FILE.json")
     p.add_argument("--quiet", "-q", action="store_true")
     p.set_defaults(func=c.cmd_bench)
+    p = _add(sub, "results-doc", help="docs/results.md from a reproduce folder (and a bench "
+                                      "file)")
+    p.add_argument("folder", metavar="DIR", help="a gaitopt reproduce result folder")
+    p.add_argument("--bench", default=None, metavar="FILE.json",
+                   help="a gaitopt bench --out file: adds the speed table")
+    p.add_argument("--out", default="docs/results.md", metavar="FILE",
+                   help="default: docs/results.md")
+    p.set_defaults(func=ac.cmd_results_doc)
     p = _add(sub, "examples", help="list the built-in problem and controller files")
     p.add_argument("--copy", default=None, metavar="DIR",
                    help="copy them (with their schema READMEs) into DIR for editing")
