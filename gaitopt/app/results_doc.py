@@ -39,15 +39,17 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
 
 def headline(design_case4: dict, walk: dict) -> list[str]:
     """The README's headline lines from the ``summary.json`` of ``gaitopt design
-    thesis-case4`` and of ``gaitopt optimize walk-0.4m``."""
+    thesis-case4`` and of ``gaitopt optimize walk-0.4m`` (digits a rerun on another machine
+    reproduces: the periodicity error, at round-off level, is left to docs/results.md)."""
     return [
         f"- The thesis's fast gait (`thesis-case4`, Vp = 1.4502 m/s), designed from the "
         f"constraint functions: a step of {design_case4['step_period']:.3f} s (thesis about "
-        f"0.32 s) with {design_case4['energy_input']:.1f} J of energy put in, returning to its "
-        f"start posture within {design_case4['repeatability_error']:.3f} rad.",
-        f"- The periodic-gait NLP `walk-0.4m`: {walk['status']}, periodic through the impact "
-        f"to {walk['periodicity_error']:.0e}, knees never hyperextended (least knee angle "
-        f"{max(walk['knee_min'], 0.0):.4f} rad), step period {walk['step_period']:.3f} s.",
+        f"0.32 s) with {design_case4['energy_input']:.2f} J of energy put in, returning to "
+        f"its start posture within {design_case4['repeatability_error']:.4f} rad.",
+        f"- The periodic-gait NLP `walk-0.4m` (0.4 m steps, periodic through the impact): "
+        f"{walk['status']}, objective {walk['objective']:.4g}, step period "
+        f"{walk['step_period']:.3f} s, least knee angle {fixed(walk['knee_min'], 4)} rad (no "
+        f"hyperextension).",
     ]
 
 
@@ -214,6 +216,12 @@ def render(summary: dict, bench: dict | None = None, source: str = "results") ->
     for key, fn in SECTIONS:
         if key in summary:
             lines += fn(summary)
+    times = summary.get("stage_times_s")
+    if times:
+        lines += ["## How long the run took", "",
+                  f"`gaitopt reproduce` section by section [s] (one run; "
+                  f"{summary.get('wall_time_s', 0):.0f} s in all):", ""]
+        lines += _table(list(times), [[f"{v:.0f}" for v in times.values()]])
     if bench:
         lines += _speed(bench)
     return "\n".join(lines).rstrip() + "\n"
