@@ -34,6 +34,7 @@ from gaitopt.control.smc_design import (check_sampling, design_smc, sampling_mar
 from gaitopt.control.settings import SimulationSettings
 from gaitopt.control.spec import ControllerSpec, Push, Sample, Uncertainty
 from gaitopt.control.stance import StanceContactLog
+from gaitopt.control.trace import Trace
 from gaitopt.control.stairs import Stairs
 from gaitopt.core import codegen
 from gaitopt.core.gait import Gait
@@ -89,26 +90,6 @@ class SimResult:
     metrics: dict = field(default_factory=dict)
     stairs: Stairs | None = None
     stance_positions: np.ndarray = field(default_factory=lambda: np.zeros(1))
-
-
-class _Trace:
-    """The samples of a run, appended in blocks (one per chunk or event)."""
-
-    def __init__(self):
-        self.blocks: list[tuple] = []
-        self.n = 0
-
-    def add(self, t, x, tau, q_d, error, t_ref) -> None:
-        """One block: t (k,), x (k, 10), tau (k, 5), q_d (k, 5), error (k,), t_ref (k,), or
-        a single sample of each."""
-        self.blocks.append((t, x, tau, q_d, error, t_ref))
-        self.n += np.size(t)
-
-    def arrays(self) -> list[np.ndarray]:
-        widths = (1, 10, 5, 5, 1, 1)
-        cols = [[np.reshape(b[i], (-1, w)) for b in self.blocks] for i, w in enumerate(widths)]
-        out = [np.concatenate(c) if c else np.zeros((0, w)) for c, w in zip(cols, widths)]
-        return [a.ravel() if w == 1 else a for a, w in zip(out, widths)]
 
 
 class ClosedLoop:
@@ -195,7 +176,7 @@ class ClosedLoop:
         j = 0                                            # control periods so far (noise row)
         q0, dq0, _ = self.gait.sample(0.0)
         x, z, t_ref, t = np.r_[q0, dq0], np.zeros(5), 0.0, 0.0
-        trace, step_start, strikes, reason, contact = _Trace(), [0], [], "", None
+        trace, step_start, strikes, reason, contact = Trace(), [0], [], "", None
         lifted, forces = False, StanceContactLog(s)
         stance_x = [0.0]                                 # along the ground (stairs)
         wall0 = time.perf_counter()
@@ -357,7 +338,7 @@ class ClosedLoop:
         return (xn[None, :], zn[None, :], np.array([t_ref + self.spec.control_period]),
                 np.r_[tau, e, qd, ev][None, :])
 
-    def _touchdown(self, trace: _Trace, x, z, t, t_ref, out, gains, lifted: bool,
+    def _touchdown(self, trace: Trace, x, z, t, t_ref, out, gains, lifted: bool,
                    j: int, ground, forces: StanceContactLog, step: int
                    ) -> tuple[Contact | None, str]:
         """Locate the touchdown inside the period, check the stance foot's contact up to
@@ -381,7 +362,7 @@ class ClosedLoop:
                              gap=ground_gap(ev, ground) if ground is not None else 0.0)
         return replace(c, x_plus=x_plus), ""
 
-    def _result(self, trace: _Trace, step_start, strikes, reason: str, contact,
+    def _result(self, trace: Trace, step_start, strikes, reason: str, contact,
                 forces: StanceContactLog, wall: float, stance_x: np.ndarray) -> SimResult:
         s = self.settings
         t, X, tau, q_d, err, t_ref = trace.arrays()

@@ -176,15 +176,18 @@ class BipedModel:
             setattr(self, name, fn)
 
         self.point_names = POINT_NAMES
-        # the robot interface (gaitopt.model.robot): q are the joint angles, tau the joint
-        # torques, every joint has a motor (the thesis's ankle included)
+        self._robot_interface()
+        self.build_time_s = time.perf_counter() - t0
+
+    def _robot_interface(self) -> None:
+        """The names of :class:`gaitopt.model.robot.Robot`: q are the joint angles, tau the
+        joint torques, every joint has a motor (the thesis's ankle included)."""
         self.name, self.source, self.n = "five-link", "", 5
         self.coordinate_names = ("q0", "q1", "q2", "q3", "q4")
         self.joint_names = ("stance ankle", "stance knee", "stance hip", "swing hip",
                             "swing knee")
         self.actuated = (True,) * 5
         self.input_matrix = np.eye(5)
-        self.build_time_s = time.perf_counter() - t0
 
     # -------------------------------------------------------------- numerics
     def functions(self) -> dict[str, ca.Function]:

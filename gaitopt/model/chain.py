@@ -287,15 +287,22 @@ class ChainModel:
         self.transition = ca.Function("chain_transition", [thm, dthm],
                                       [ca.mtimes(R, thm), ca.mtimes(R, dth_plus)],
                                       ["theta", "dtheta_minus"], ["theta_plus", "dtheta_plus"])
-        # the robot interface (gaitopt.model.robot): the same names as BipedModel's
+        self._robot_interface()
+
+    def _robot_interface(self) -> None:
+        """The names of :class:`gaitopt.model.robot.Robot`, as BipedModel has them: the
+        coordinates named by link, the joints by the links they join, the motors of the
+        model file (every joint but the ankle when it does not say) and B."""
+        spec = self.spec
         self.impact_full = self.impact
         self.joint_positions = self.joint_points
         self.name, self.source = spec.name, spec.source
-        side = ["stance "] * len(spec.leg) + ([""] if spec.torso else []) + ["swing "] * len(spec.leg)
+        side = (["stance "] * len(spec.leg) + ([""] if spec.torso else [])
+                + ["swing "] * len(spec.leg))
         self.coordinate_names = tuple(f"{w}{k.name}" for w, k in zip(side, spec.links))
         self.joint_names = ("stance ankle",) + tuple(
             f"{a}/{b}" for a, b in zip(self.coordinate_names, self.coordinate_names[1:]))
-        self.actuated = spec.actuated or (False,) + (True,) * (n - 1)
+        self.actuated = spec.actuated or (False,) + (True,) * (self.n - 1)
         _, B = joint_map(self)
         self.input_matrix = B[:, [k for k, on in enumerate(self.actuated) if on]]
 
