@@ -20,13 +20,15 @@ impact, relabel, transition
 _minus / _plus
     Values just before / just after an impact.
 """
-from gaitopt.model.params import BipedParams
-from gaitopt.model.biped import BipedModel, THESIS_INITIAL_POSTURE
 from gaitopt.core.errors import SpecError, SolverError
 
 #: The Python API a user types, by name -> (module, attribute); imported on first use, so
-#: ``import gaitopt`` stays light (no Ipopt, IDAS or compiler is touched until needed).
+#: ``import gaitopt`` stays light (not even CasADi is imported until a name is used: a
+#: Ctrl-C while the command line starts is then caught by gaitopt.__main__.run).
 _API = {
+    "BipedParams": ("gaitopt.model.params", "BipedParams"),
+    "BipedModel": ("gaitopt.model.biped", "BipedModel"),
+    "THESIS_INITIAL_POSTURE": ("gaitopt.model.biped", "THESIS_INITIAL_POSTURE"),
     "load_problem": ("gaitopt.app.spec", "load_problem"),
     "load_controller": ("gaitopt.control.spec", "load_controller"),
     "load_robot": ("gaitopt.model.robot", "load_robot"),
@@ -37,8 +39,7 @@ _API = {
     "Gait": ("gaitopt.core.gait", "Gait"),
 }
 
-__all__ = ["BipedParams", "BipedModel", "THESIS_INITIAL_POSTURE", "SpecError", "SolverError",
-           *_API]
+__all__ = ["SpecError", "SolverError", *_API]
 __version__ = "0.1.0"
 
 

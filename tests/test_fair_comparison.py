@@ -210,4 +210,6 @@ def test_a_controller_that_cannot_be_tuned_is_refused_before_walking(gait, model
     assert main(["robustness", "hzd-io", "--gait", str(tmp_path / "gait.npz"), "--study",
                  str(study), "--out", str(out), "-q"]) == 2
     err = capsys.readouterr().err
-    assert str(study) in err and "robustness.tuning" in err and not out.exists()
+    # refused as a controller no study can walk (before the study file is read), naming it
+    assert "hzd-io.toml" in err and "controller.kind" in err and "robustness" in err
+    assert not out.exists()

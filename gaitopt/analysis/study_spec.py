@@ -64,6 +64,23 @@ class Distribution:
         return self.low, self.high
 
 
+def _mass_within(d: Distribution) -> float:
+    """The probability that one draw of a normal or lognormal distribution lies in [low,
+    high] (the rejection sampler's acceptance rate)."""
+    def cdf(x: float) -> float:
+        if d.dist == "normal":
+            z, mu, sd = x, d.mean, d.std
+        else:                                   # v = exp(N(mu, sigma)) - shift
+            if x + d.shift <= 0:
+                return 0.0
+            z, mu, sd = (math.log(x + d.shift) if math.isfinite(x) else x), d.mu, d.sigma
+        if sd == 0:
+            return 1.0 if z >= mu else 0.0
+        return 0.5 * (1 + math.erf((z - mu) / (sd * math.sqrt(2)))) if math.isfinite(z) \
+            else (1.0 if z > 0 else 0.0)
+    return cdf(d.high) - cdf(d.low)
+
+
 def parse_distribution(raw: Any, key: str, *, error: bool, shift: float = 1.0) -> Distribution:
     """A distribution table (or a bare number: fixed).  ``error``: a relative error of the
     estimate, which must stay > -1."""
@@ -88,6 +105,11 @@ def parse_distribution(raw: Any, key: str, *, error: bool, shift: float = 1.0) -
         raise SpecError("a uniform distribution needs finite low and high", key=f"{key}.low")
     if dist == "normal" and d.std == 0 and not d.low <= d.mean <= d.high:
         raise SpecError("std = 0 and the mean outside [low, high]", key=f"{key}.mean")
+    if dist in ("normal", "lognormal") and _mass_within(d) < 1e-3:
+        raise SpecError(f"the bounds [{d.low:g}, {d.high:g}] exclude all but "
+                        f"{100 * _mass_within(d):.2g} % of the {dist} distribution (draws "
+                        "are rejected until one lies inside): widen them or move the "
+                        "distribution", key=f"{key}.low")
     if error and dist != "lognormal":          # exp(.) - 1 > -1 always
         lo, where = (d.value, "value") if dist == "fixed" else (d.low, "low")
         if not lo > -1:
@@ -236,7 +258,7 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>") -> StudySpec:
         if design != "controller" and design not in UNCERTAINTY_CASES:
             raise SpecError(f"unknown value '{design}'; expected controller or one of "
                             f"{', '.join(UNCERTAINTY_CASES)}", key="robustness.design_case")
-        return StudySpec(
+        study = StudySpec(
             samples=r.integer("samples", 100, minimum=1, large_above=1_000_000),
             seed=r.integer("seed", 0, minimum=0),
             steps=r.integer("steps", 10, minimum=1, maximum=1000),
@@ -249,8 +271,19 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>") -> StudySpec:
             design_case=design, batch=r.integer("batch", 50, minimum=1, maximum=100_000),
             worst=r.integer("worst", 3, minimum=0, maximum=100),
             tuning=parse_tuning(r, r.integer("seed", 0, minimum=0)), source=source)
+        check_push_step(study)
+        return study
     except SpecError as exc:
         raise exc.with_source(source) from None
+
+
+def check_push_step(study: StudySpec, steps_key: str = "robustness.steps") -> None:
+    """A push must fall inside the walk: SpecError naming ``robustness.push.step`` (and the
+    key or flag that set the walk's length) when it is past the last step."""
+    if study.push_probability > 0 and study.push_step > study.steps:
+        raise SpecError(f"step {study.push_step} is past the walk's {study.steps} steps "
+                        f"({steps_key}); push in a step 1..{study.steps}",
+                        key="robustness.push.step", source=study.source or None)
 
 
 def load_study(path, overrides=()) -> StudySpec:
@@ -276,7 +309,7 @@ def draw_sample(study: StudySpec, index: int, step_period: float) -> Sample:
     pushed = rng.uniform() < study.push_probability
     when, size = rng.uniform(0.0, step_period), study.push_magnitude.draw(rng)
     if pushed:
-        push = Push(step=min(study.push_step, study.steps), time=float(when),
+        push = Push(step=study.push_step, time=float(when),
                     impulse=float(size))
     noise_seed = int(ss.generate_state(1, np.uint32)[0])
     return Sample(errors=errors, push=push, noise_seed=noise_seed,

@@ -63,10 +63,16 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     from gaitopt.app.workflows import load_reference_gait
     from gaitopt.control import load_controller
     specs = [load_controller(resolve(c, "controllers")) for c in args.controllers]
+    from gaitopt.control.laws import HZD_NOT_IN_STUDIES
+    for spec in specs:
+        if spec.kind == "hzd_io":
+            raise SpecError(HZD_NOT_IN_STUDIES, source=spec.source, key="controller.kind")
     study = load_study(resolve(args.study, "controllers"), args.set)
     if requested_steps(args) is not None:
         from dataclasses import replace
         study = replace(study, steps=args.steps)
+        from gaitopt.analysis.study_spec import check_push_step
+        check_push_step(study, "--steps")
     if args.workers is not None and not 1 <= args.workers <= 1024:
         raise SpecError("--workers must be a whole number in 1..1024", key="--workers")
     if args.workers is not None and args.scheduler:

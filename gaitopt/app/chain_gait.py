@@ -11,7 +11,7 @@ import numpy as np
 
 from gaitopt.app import io
 from gaitopt.app.passive import stick_figure, robot_problem
-from gaitopt.core.errors import SpecError
+from gaitopt.core.errors import SolverError, SpecError
 from gaitopt.core.tables import blame_overrides
 from gaitopt.model.chain import ChainModel, ChainSpec
 from gaitopt.nlp.chain_gait import ChainGait, ChainGaitSpec, solve_chain_gait
@@ -52,6 +52,10 @@ def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
             raise SpecError(f"expected {robot.n} true/false values (the ankle, then the "
                             f"{robot.n - 1} joints between consecutive links)",
                             key="nlp.actuated")
+        if actuated and not any(actuated):
+            raise SpecError("no joint has a motor: a walker without motors is passive; find "
+                            "its cycle with gaitopt limit-cycle (kind = \"passive\"), or set "
+                            "at least one true", key="nlp.actuated")
         spec = ChainGaitSpec(
             intervals=n.integer("intervals", 30, minimum=4, large_above=400),
             step_length=n.number("step_length", None, positive=True) if n.has("step_length")
@@ -60,12 +64,15 @@ def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
             period_min=n.number("period_min", 0.3, positive=True),
             period_max=n.number("period_max", 1.5, positive=True),
             clearance=n.number("clearance", 0.02, minimum=0.0),
-            ground=bool(n.data.get("ground", True)), actuated=actuated,
+            ground=n.boolean("ground", True), actuated=actuated,
             torque_max=n.number("torque_max", 200.0, positive=True),
             step_height=t.number("step_height", 0.0, minimum=-0.3, maximum=0.3))
         if not spec.period_max > spec.period_min:
             raise SpecError("must be > period_min", key="nlp.period_max")
-        cont = tuple(float(v) for v in n.data.get("continuation", ()))
+        cont = n.numbers("continuation", (), minimum=-0.3, longest=20) \
+            if n.has("continuation") else ()
+        if any(abs(v) > 0.3 for v in cont):
+            raise SpecError("slopes must lie in [-0.3, 0.3] rad", key="nlp.continuation")
         return ChainGaitProblem(name=p.string("name", path.stem), robot=robot,
                                 slope=t.number("slope", 0.0, minimum=-0.3, maximum=0.3),
                                 nlp=spec, continuation=cont, source=str(path))
@@ -78,10 +85,19 @@ def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
 def run_chain_gait(prob: ChainGaitProblem, out: Path, progress=None) -> dict:
     """Solve (after the continuation slopes), write gait.npz, summary.json and figures."""
     guess: ChainGait | None = None
-    for slope in prob.continuation + (prob.slope,):
+    stages = prob.continuation + (prob.slope,)
+    for k, slope in enumerate(stages):
         if progress:
             progress(f"{prob.name}: slope {slope:g} rad")
-        gait = solve_chain_gait(ChainModel(prob.robot, slope), prob.nlp, guess=guess)
+        try:
+            gait = solve_chain_gait(ChainModel(prob.robot, slope), prob.nlp, guess=guess)
+        except SolverError as exc:
+            if k == len(stages) - 1 and not prob.continuation:
+                raise
+            where = (f"nlp.continuation[{k}] = {slope:g} rad" if k < len(prob.continuation)
+                     else f"terrain.slope = {slope:g} rad, after the continuation")
+            raise SolverError(f"{exc} (at {where}: try a smaller step between slopes)") \
+                from None
         guess = gait
     model = ChainModel(prob.robot, prob.slope)
     io.write_npz(out / "gait.npz", t=gait.t, theta=gait.theta, dtheta=gait.dtheta,

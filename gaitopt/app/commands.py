@@ -200,10 +200,33 @@ def simulation_settings(args):
                             f"{args.friction:g}", key="--friction")
         kw["friction"] = args.friction
     if getattr(args, "exclude", None) is not None:
-        if args.exclude < 0:
-            raise SpecError("--exclude must be >= 0 s", key="--exclude")
+        if not (math.isfinite(args.exclude) and args.exclude >= 0):
+            raise SpecError(f"--exclude must be a time >= 0 s, not {args.exclude:g}",
+                            key="--exclude")
         kw["exclude_after_switch"] = args.exclude
     return SimulationSettings(**kw)
+
+
+def check_controller_gait(specs, gait, gait_arg: str) -> None:
+    """An hzd_io controller walks only an HZD gait: SpecError naming the controller file
+    before the loop is built."""
+    from gaitopt.control.laws import HZD_NEEDS_GAIT
+    for spec in specs:
+        if spec.kind == "hzd_io" and gait.info.get("hzd") is None:
+            raise SpecError(f"{HZD_NEEDS_GAIT}; {gait_arg} is not one", source=spec.source,
+                            key="controller.kind")
+
+
+def requested_uncertainty(args, spec):
+    """``--uncertainty CASE`` (an empty one is refused, not ignored), else the controller
+    file's own case."""
+    from gaitopt.control import Uncertainty
+    if args.uncertainty is None:
+        return spec.uncertainty
+    try:
+        return Uncertainty.case(args.uncertainty)
+    except SpecError as exc:
+        raise SpecError(str(exc).split(": ", 1)[-1], key="--uncertainty") from None
 
 
 def requested_steps(args) -> int | None:
@@ -215,14 +238,15 @@ def requested_steps(args) -> int | None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from gaitopt.control import Uncertainty, load_controller
+    from gaitopt.control import load_controller
     from gaitopt.app.workflows import load_reference_gait, run_simulation
     spec = load_controller(resolve(args.controller, "controllers"))
-    unc = Uncertainty.case(args.uncertainty) if args.uncertainty else spec.uncertainty
+    unc = requested_uncertainty(args, spec)
     settings, steps = simulation_settings(args), requested_steps(args)
     out = io.check_output_location(args.out)
     progress = Progress(args.quiet)
     gait = load_reference_gait(resolve(args.gait, "problems"), progress)
+    check_controller_gait([spec], gait, args.gait)
     with io.result_folder(out) as tmp:
         sim, s = run_simulation(spec, gait, unc, tmp, steps, settings, gif=args.gif,
                                 before_walk=lambda: warn_reference_contact(gait, settings))
@@ -265,6 +289,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     out = io.check_output_location(args.out)
     progress = Progress(args.quiet)
     gait = load_reference_gait(resolve(args.gait, "problems"), progress)
+    check_controller_gait(specs, gait, args.gait)
     with io.result_folder(out) as tmp:
         s = run_compare(specs, gait, cases, tmp, steps, settings, progress)
     warn_reference_contact(gait, settings)          # after: every controller was checked
@@ -282,14 +307,16 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_stability(args: argparse.Namespace) -> int:
-    from gaitopt.control import Uncertainty, load_controller
+    from gaitopt.control import load_controller
     from gaitopt.app.workflows import load_reference_gait, run_stability
     spec = load_controller(resolve(args.controller, "controllers"))
-    unc = Uncertainty.case(args.uncertainty) if args.uncertainty else spec.uncertainty
+    unc = requested_uncertainty(args, spec)
     settings = simulation_settings(args)
+    requested_steps(args)                          # checked, though the step map needs none
     out = io.check_output_location(args.out)
     progress = Progress(args.quiet)
     gait = load_reference_gait(resolve(args.gait, "problems"), progress)
+    check_controller_gait([spec], gait, args.gait)
     with io.result_folder(out) as tmp:
         res, s = run_stability(spec, gait, unc, tmp, settings,
                                before_walk=lambda: warn_reference_contact(gait, settings))
@@ -309,8 +336,8 @@ def cmd_stability(args: argparse.Namespace) -> int:
 
 def cmd_examples(args: argparse.Namespace) -> int:
     from gaitopt.app.examples import copy_examples, listing
-    if args.copy:
-        for path in copy_examples(Path(args.copy)):
+    if args.copy is not None:
+        for path in copy_examples(args.copy):
             print(path)
         return 0
     for kind, name, what in listing():

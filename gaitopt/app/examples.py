@@ -3,7 +3,9 @@ editing (``gaitopt examples``).  A command's FILE argument may name a built-in
 (``gaitopt design thesis-case4``, ``gaitopt simulate ctc --gait walk-control``)."""
 from __future__ import annotations
 
+import os
 import shutil
+import tempfile
 from importlib import resources
 from pathlib import Path
 
@@ -81,19 +83,46 @@ def listing() -> list[tuple[str, str, str]]:
 
 def copy_examples(dest: Path) -> list[Path]:
     """Copy every built-in (with the schema READMEs) into ``dest/problems`` and
-    ``dest/controllers``; refuses to overwrite an existing file."""
+    ``dest/controllers``; refuses to overwrite an existing file, and checks the place
+    before it copies.  All or nothing: the files are copied into a temporary folder beside
+    ``dest`` and then moved into place; on a failure the ones moved are removed again."""
+    if str(dest).strip() == "":
+        raise SpecError("an empty folder name; give one, e.g. --copy my-files",
+                        source="--copy")
     dest = Path(dest)
-    planned = [(src, dest / kind / src.name) for kind in KINDS
+    from gaitopt.app.io import check_output_location
+    if not dest.is_dir():                  # a file, under a file, not writable: refused now
+        check_output_location(dest)
+    planned = [(src, Path(kind) / src.name) for kind in KINDS
                for src in sorted(examples_dir(kind).iterdir()) if src.suffix in (".toml", ".md")]
     robots = examples_dir("problems") / "robots"          # the model files passive problems name
-    planned += [(src, dest / "problems" / "robots" / src.name)
+    planned += [(src, Path("problems") / "robots" / src.name)
                 for src in sorted(robots.iterdir()) if src.suffix in (".toml", ".md")]
-    clash = [str(d) for _, d in planned if d.exists()]
+    clash = [str(dest / d) for _, d in planned if (dest / d).exists()]
     if clash:
         raise SpecError(f"would overwrite {clash[0]}" + (f" and {len(clash) - 1} more"
                                                          if len(clash) > 1 else ""),
                         source=str(dest))
-    for src, dst in planned:
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(src, dst)
-    return [d for _, d in planned]
+    parent = dest.absolute().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".partial", dir=parent))
+    except OSError as exc:
+        raise SpecError(f"cannot write there ({exc.strerror or exc})", source=str(dest)) from None
+    moved: list[Path] = []
+    try:
+        for src, rel in planned:
+            (stage / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, stage / rel)
+        for _, rel in planned:
+            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+            os.replace(stage / rel, dest / rel)
+            moved.append(dest / rel)
+    except OSError as exc:
+        for path in moved:
+            path.unlink(missing_ok=True)
+        raise SpecError(f"cannot copy there ({exc.strerror or exc}); nothing was copied",
+                        source=str(dest)) from None
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return [dest / d for _, d in planned]

@@ -130,8 +130,21 @@ def check_output_location(out: str | Path) -> Path:
             if not os.access(anc, os.W_OK | os.X_OK):
                 raise SpecError(f"cannot write into {anc} (permission denied)",
                                 source=str(out))
+            _probe_writable(anc, out)
             break
+    _check_replaceable(path)
     return path
+
+
+def _probe_writable(folder: Path, out) -> None:
+    """Create and remove an empty folder in ``folder``: what the permission bits do not
+    tell (a read-only file system, an immutable folder, a root user) shows up here, before
+    the work rather than after it."""
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".gaitopt-probe.", dir=folder))
+    except OSError as exc:
+        raise SpecError(f"cannot write into {folder} ({exc.strerror or exc})",
+                        source=str(out)) from None
 
 
 @contextlib.contextmanager

@@ -39,14 +39,41 @@ def robot_problem(path: Path, overrides, kind: str, command: str, section: str
     """Read a problem file on a robot model file (kinds ``passive``, ``chain_gait``), with
     its overrides: the top level, ``[problem]`` (of the right kind) and the robot."""
     data = apply_overrides(read_toml(path, "problem file"), overrides, str(path))
+    check_kind(data, kind, command)                 # the kind first: the keys depend on it
     top = Table(data, "", ("problem", "robot", "terrain", section))
     p = top.sub("problem", ("name", "kind", "description"))
-    if p.string("kind", required=True) != kind:
-        raise SpecError(f"gaitopt {command} needs kind = \"{kind}\"", key="problem.kind")
+    p.string("description", "")                     # checked, though only people read it
     robot_file = path.parent / top.sub("robot", ("file",)).string("file", required=True)
     if not robot_file.is_file():
         raise SpecError(f"no such model file {robot_file}", key="robot.file")
     return top, p, load_chain(robot_file)
+
+
+#: The longest step a guess may ask for, in the model's time unit: the step map looks for
+#: the heel strike within 20 (PassiveStepMap.step's T_max).
+PERIOD_MAX = 20.0
+
+#: The command for each problem kind (kinds checked first, so that a file of another kind
+#: is named as such, not by the first key it does not know).
+COMMAND_OF_KIND = {"design": "design", "dynamic": "optimize", "hzd": "optimize",
+                   "constraint_functions": "optimize", "passive": "limit-cycle",
+                   "chain_gait": "chain-gait"}
+
+
+def check_kind(data, kind: str, command: str) -> None:
+    """SpecError (key problem.kind, the command to use) unless the file's kind is ``kind``."""
+    problem = data.get("problem") if isinstance(data, dict) else None
+    found = problem.get("kind") if isinstance(problem, dict) else None
+    if found == kind:
+        return
+    if found is None and not (isinstance(data, dict) and "robot" in data):
+        found = "design"                       # a five-link problem file's default kind
+    if found is None:
+        raise SpecError(f"missing; gaitopt {command} needs kind = \"{kind}\"",
+                        key="problem.kind")
+    use = COMMAND_OF_KIND.get(found) if isinstance(found, str) else None
+    raise SpecError(f"gaitopt {command} needs kind = \"{kind}\", this file is {found!r}"
+                    + (f": use gaitopt {use}" if use else ""), key="problem.kind")
 
 
 def load_passive_problem(path, overrides=()) -> PassiveProblem:
@@ -59,7 +86,7 @@ def load_passive_problem(path, overrides=()) -> PassiveProblem:
         ps = top.sub("passive", ("guess", "period", "time_unit", "other", "foot_mass_limit"))
         n = 2 * (robot.n - 2 if robot.knee_lock else robot.n)   # knee locks: both legs straight
         guess = ps.vector("guess", n)
-        period = ps.number("period", required=True, positive=True)
+        period = ps.number("period", required=True, positive=True, maximum=PERIOD_MAX)
         others = []
         if not isinstance(ps.data.get("other", []), list):
             raise SpecError(f"expected a list of tables ([[passive.other]]: name, guess, "
@@ -67,14 +94,19 @@ def load_passive_problem(path, overrides=()) -> PassiveProblem:
         for i, o in enumerate(ps.data.get("other", [])):
             t = Table(o, f"passive.other[{i}]", ("name", "guess", "period"))
             others.append((t.string("name", f"cycle{i + 2}"), t.vector("guess", n),
-                           t.number("period", required=True, positive=True)))
+                           t.number("period", required=True, positive=True,
+                                    maximum=PERIOD_MAX)))
+        betas = ps.vector("foot_mass_limit", 2) if ps.has("foot_mass_limit") else ()
+        if betas and not (min(betas) > 0 and betas[0] != betas[1]):
+            raise SpecError(f"expected two different foot masses > 0 (the cycle at foot mass "
+                            f"0 is extrapolated from the cycles at both), got {list(betas)}",
+                            key="passive.foot_mass_limit")
         return PassiveProblem(name=p.string("name", path.stem), robot=robot, slope=slope,
                               step_height=step_height,
                               guess=guess, period=period,
                               time_unit=ps.string("time_unit", "s"), others=tuple(others),
                               source=str(path),
-                              foot_mass_limit=ps.vector("foot_mass_limit", 2)
-                              if ps.has("foot_mass_limit") else ())
+                              foot_mass_limit=betas)
     except SpecError as exc:
         exc = exc.with_source(str(path)) if exc.source is None else exc
         with blame_overrides(overrides, str(path)):

@@ -45,6 +45,14 @@ def gain_vector(spec: ControllerSpec, eta: np.ndarray | None = None) -> np.ndarr
     return np.r_[spec.lam, spec.alpha, np.asarray(eta, float)]
 
 
+#: Why an hzd_io controller is refused (the commands check it before any work).
+HZD_NEEDS_GAIT = ("an hzd_io controller needs an HZD gait (gaitopt optimize of a kind = "
+                  "\"hzd\" problem, e.g. hzd-rabbit)")
+HZD_NOT_IN_STUDIES = ("an hzd_io controller does not run in robustness studies (a study's "
+                      "estimates enter a computed-torque or sliding-mode law at run time); "
+                      "study ctc or smc controllers")
+
+
 def parametric_law(kind: str, estimated: BipedModel, torque_limit: float = float("inf"),
                    runtime_model: bool = False, hzd: dict | None = None) -> ca.Function:
     """The control law on the estimated model with its gains as an input (so that one
@@ -68,10 +76,10 @@ def parametric_law(kind: str, estimated: BipedModel, torque_limit: float = float
     qd, dqd, ddqd = ca.SX.sym("q_d", 5), ca.SX.sym("dq_d", 5), ca.SX.sym("ddq_d", 5)
     gains = ca.SX.sym("gains", len(GAIN_NAMES))
     if kind == "hzd_io":
-        if hzd is None or runtime_model:
-            raise SpecError("an hzd_io controller needs an HZD gait (gaitopt optimize of a "
-                            "kind = \"hzd\" problem) and does not run in robustness studies",
-                            key="controller.kind")
+        if runtime_model:
+            raise SpecError(HZD_NOT_IN_STUDIES, key="controller.kind")
+        if hzd is None:
+            raise SpecError(HZD_NEEDS_GAIT, key="controller.kind")
         vc = virtual_constraints(estimated, int(hzd["degree"]))
         tau = vc.io_law(q, dq, ca.DM(np.asarray(hzd["alpha"], float)),
                         ca.DM([hzd["theta_plus"], hzd["theta_minus"]]), gains[:3])

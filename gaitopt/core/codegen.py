@@ -17,6 +17,7 @@ import logging
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 from typing import Iterable
@@ -86,18 +87,62 @@ def generate_source(functions: Iterable[ca.Function], name: str, out_dir: Path,
     return final[0], (final[1] if with_header else None)
 
 
+def _die_with_parent() -> None:
+    """In the compiler's process (Linux): be killed when gaitopt dies, even by SIGKILL, so
+    that no compiler outlives the run that started it (and its temporary file is then the
+    dead run's, which the next build removes)."""
+    try:
+        import ctypes
+        import signal
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGKILL))  # PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _compile(source: Path, library: Path, compiler: str, flags: list[str]) -> None:
     tmp_lib = library.with_name(f".{library.name}.{os.getpid()}.tmp")
     cmd = [compiler, *flags, "-shared", "-fPIC", str(source), "-o", str(tmp_lib), "-lm"]
     log.debug("compiling: %s", cmd)
+    # its own process group: an interrupt kills the driver and the passes it started
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True,
+                            preexec_fn=_die_with_parent if sys.platform == "linux" else None)
     try:
-        result = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if result.returncode != 0:
-            raise RuntimeError(f"C compiler failed ({result.returncode}): "
-                               f"{result.stderr.strip()[:2000]}")
+        _, stderr = proc.communicate()
+        if proc.returncode != 0:
+            raise RuntimeError(f"C compiler failed ({proc.returncode}): "
+                               f"{stderr.strip()[:2000]}")
         os.replace(tmp_lib, library)
+    except BaseException:
+        _kill_group(proc.pid)
+        proc.wait()
+        raise
     finally:
         tmp_lib.unlink(missing_ok=True)
+
+
+def _kill_group(pgid: int) -> None:
+    import signal
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _kill_orphans(root: Path) -> None:
+    """The compiler passes of runs that were killed (SIGKILL gives a run no chance to stop
+    them; the driver dies with it, its passes need not): every process whose command line
+    names a temporary library in ``root`` of a process that is gone (Linux /proc)."""
+    import re
+    import signal
+    pattern = re.compile(re.escape(str(root)) + r"/\.[^/\s]*?\.(\d+)\.tmp")
+    for proc in Path("/proc").glob("[0-9]*"):
+        try:
+            m = pattern.search((proc / "cmdline").read_bytes().decode(errors="replace"))
+            if m and not Path(f"/proc/{m.group(1)}").exists():
+                os.kill(int(proc.name), signal.SIGKILL)
+        except (OSError, ValueError):
+            pass
 
 
 def _digest_file(path: Path) -> str:
@@ -119,7 +164,10 @@ def _valid(library: Path) -> bool:
 
 
 def _clean_dead_temporaries(root: Path) -> None:
-    """Temporary libraries of compiles whose process is gone (killed mid-compile)."""
+    """Temporary libraries of compiles whose process is gone (killed mid-compile), and
+    compiler passes such a compile left running."""
+    if sys.platform == "linux":
+        _kill_orphans(root)
     for tmp in root.glob(".*.tmp"):
         try:
             pid = int(tmp.name.rsplit(".", 2)[-2])

@@ -31,6 +31,8 @@ def gait_arrays(gait: Gait) -> dict[str, np.ndarray]:
             arrays[k] = v
     if gait.info.get("slope"):
         arrays["slope"] = np.array(float(gait.info["slope"]))
+    if gait.info.get("step_height"):              # stairs: what a closed loop must walk
+        arrays["step_height"] = np.array(float(gait.info["step_height"]))
     hzd = gait.info.get("hzd")
     if hzd is not None:                          # an HZD gait's virtual constraints
         arrays["hzd_alpha"] = np.asarray(hzd["alpha"], float)
@@ -86,19 +88,29 @@ def read_gait(path: str | Path) -> Gait:
                 info={"file": source, **{k: d[k] for k in ("t_fine", "q_fine", "dq_fine",
                                                            "ddq_fine", "tau_fine", "grf")
                                          if k in d}, **_params(d, source), **_hzd(d, source),
-                      **_slope(d, source)})
+                      **_slope(d, source), **_step_height(d, source)})
+
+
+def _terrain_scalar(d: dict, source: str, key: str, limit: float, what: str) -> dict:
+    """``{key: value}`` of a gait's terrain (its slope [rad], its stairs' step height [m]),
+    checked: a finite number with |value| <= limit."""
+    if key not in d:
+        return {}
+    v = d[key]
+    if not (np.issubdtype(v.dtype, np.number) and v.shape == () and np.isfinite(v)
+            and abs(float(v)) <= limit):
+        raise SpecError(f"expected {what}, |{key}| <= {limit}", source=source, key=key)
+    return {key: float(v)}
+
+
+def _step_height(d: dict, source: str) -> dict:
+    """``{"step_height": h}`` of a gait designed for stairs [m]."""
+    return _terrain_scalar(d, source, "step_height", 0.3, "the stairs' step height in m")
 
 
 def _slope(d: dict, source: str) -> dict:
     """``{"slope": γ}`` of a gait made on a slope [rad]."""
-    if "slope" not in d:
-        return {}
-    s = d["slope"]
-    if not (np.issubdtype(s.dtype, np.number) and s.shape == () and np.isfinite(s)
-            and abs(float(s)) <= 0.5):
-        raise SpecError("expected the ground's slope in rad, |slope| <= 0.5", source=source,
-                        key="slope")
-    return {"slope": float(s)}
+    return _terrain_scalar(d, source, "slope", 0.5, "the ground's slope in rad")
 
 
 def _hzd(d: dict, source: str) -> dict:
@@ -161,9 +173,9 @@ def _check_arrays(d: dict, n: int, source: str) -> None:
         if not np.issubdtype(a.dtype, np.number) or not np.isfinite(a).all():
             raise SpecError("contains NaN, inf or non-numbers", source=source, key=k)
     if nf is not None:
-        if nf < 2 or np.any(np.diff(d["t_fine"]) < 0):
-            raise SpecError("the fine time grid must have 2+ points and not decrease",
-                            source=source, key="t_fine")
+        if nf < 2 or np.any(np.diff(d["t_fine"]) < 0) or not d["t_fine"][-1] > d["t_fine"][0]:
+            raise SpecError("the fine time grid must have 2+ points, not decrease and end "
+                            "after it starts", source=source, key="t_fine")
         missing = [k for k in ("q_fine", "dq_fine", "ddq_fine") if k not in d]
         if missing:
             raise SpecError(f"t_fine without {', '.join(missing)}", source=source,

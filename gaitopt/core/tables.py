@@ -163,6 +163,9 @@ def apply_overrides(data: dict, overrides: Iterable[str], source: str) -> dict:
             raise SpecError(f"--set expects section.key=value, got {item!r}", source=source)
         key, value = item.split("=", 1)
         key = key.strip()
+        if not key or any(not p.strip() for p in key.split(".")):
+            raise SpecError(f"--set {item!r}: the key {key!r} has an empty part; expected "
+                            "section.key=value (e.g. nlp.intervals=30)", source=source)
         try:
             parsed = tomllib.loads(f"v = {value.strip()}")["v"]
         except tomllib.TOMLDecodeError:
@@ -183,7 +186,7 @@ def override_for(key: str | None, overrides: Iterable[str]) -> str | None:
         return None
     for item in overrides:
         k = item.split("=", 1)[0].strip()
-        if key == k or key.startswith(k + ".") or k.startswith(key + "."):
+        if key == k or key.startswith((k + ".", k + "[")) or k.startswith(key + "."):
             return item
     return None
 
@@ -209,7 +212,9 @@ def read_toml(path: str | Path, what: str = "file") -> dict:
         raise SpecError(f"no such {what}", source=str(path))
     try:
         with path.open("rb") as fh:
-            return tomllib.load(fh)
+            raw = fh.read()
+        # a byte-order mark (Windows editors write one) is not TOML but means UTF-8: drop it
+        return tomllib.loads(raw.decode("utf-8").removeprefix("\ufeff"))
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"not valid TOML: {exc}", source=str(path)) from None
     except UnicodeDecodeError:
