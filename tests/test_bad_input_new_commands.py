@@ -47,6 +47,110 @@ CHAIN = [
 ]
 
 
+D, N, S = ("design", "thesis-case4"), ("optimize", "walk-0.4m"), ("sweep", "sweep-speeds")
+#: The problem keys the older corpus (tests/test_bad_input_corpus.py) leaves out.
+MORE_SETS = [
+    (D, "design.beta=\"x\"", "design.beta"), (D, "design.knee_bias=true", "design.knee_bias"),
+    (D, "design.lambda=nan", "design.lambda"),
+    (D, "injection.lookahead_count=1", "injection.lookahead_count"),
+    (D, "injection.lookahead_max_energy=0", "injection.lookahead_max_energy"),
+    (D, "injection.lookahead_max_shots=0", "injection.lookahead_max_shots"),
+    (D, "integrator.event_tol=0", "integrator.event_tol"),
+    (D, "integrator.impasse_tol=-1", "integrator.impasse_tol"),
+    (D, "integrator.max_energy_input=-1", "integrator.max_energy_input"),
+    (D, "integrator.min_hip_height=-1", "integrator.min_hip_height"),
+    (D, "params.I=[1, 2]", "params.I"), (D, "params.l=[0, 1, 1, 1, 1]", "params.l"),
+    (N, "nlp.bezier_degree=1", "nlp.bezier_degree"), (N, "nlp.erect_torso=\"yes\"", "nlp.erect_torso"),
+    (N, "nlp.ground_constraints=\"maybe\"", "nlp.ground_constraints"),
+    (N, "nlp.impact_constraints=3", "nlp.impact_constraints"),
+    (N, "nlp.initial_guess.allow_other_params=1", "nlp.initial_guess.allow_other_params"),
+    (N, "nlp.initial_guess.file=3", "nlp.initial_guess.file"),
+    (N, "nlp.initial_guess.problem=3", "nlp.initial_guess.problem"),
+    (N, "nlp.ipopt.acceptable_constr_viol_tol=0", "nlp.ipopt.acceptable_constr_viol_tol"),
+    (N, "nlp.ipopt.acceptable_tol=-1", "nlp.ipopt.acceptable_tol"),
+    (N, "nlp.ipopt.constr_viol_tol=0", "nlp.ipopt.constr_viol_tol"),
+    (N, "nlp.ipopt.jacobian_regularization=-1", "nlp.ipopt.jacobian_regularization"),
+    (N, "nlp.knee_bias=\"x\"", "nlp.knee_bias"), (N, "nlp.knee_min=\"x\"", "nlp.knee_min"),
+    (N, "nlp.objective.cost_of_transport=-1", "nlp.objective.cost_of_transport"),
+    (N, "nlp.objective.energy_rate_squared=-1", "nlp.objective.energy_rate_squared"),
+    (N, "nlp.objective.positive_energy=-1", "nlp.objective.positive_energy"),
+    (N, "nlp.objective.positive_work=\"x\"", "nlp.objective.positive_work"),
+    (N, "nlp.regularize_first=2", "nlp.regularize_first"),
+    (N, "nlp.start_from_rest=2", "nlp.start_from_rest"), (S, "sweep.stop=\"x\"", "sweep.stop"),
+    (D, "problem.description=3", "problem.description"), (D, "problem.name=3", "problem.name"),
+    (D, "terrain.slope=0.5", "terrain.slope"), (D, "terrain.step_height=1", "terrain.step_height"),
+    (N, "terrain.slope=-0.5", "terrain.slope"), (N, "terrain.step_height=-1", "terrain.step_height"),
+]
+#: A bad value of every key of a study file (robustness --set).
+STUDY_SETS = [
+    ("robustness.batch=0", "robustness.batch"), ("robustness.description=3", "robustness.description"),
+    ("robustness.design_case=\"x\"", "robustness.design_case"),
+    ("robustness.e_m.dist=\"cauchy\"", "robustness.e_m.dist"),
+    ("robustness.e_I.high=\"x\"", "robustness.e_I.high"), ("robustness.e_l.low=-2", "robustness.e_l.low"),
+    ("robustness.e_d={dist = \"normal\", mean = \"x\", std = 0.1}", "robustness.e_d.mean"),
+    ("robustness.e_m={dist = \"lognormal\", mu = \"x\", sigma = 0.1}", "robustness.e_m.mu"),
+    ("robustness.e_m={dist = \"lognormal\", sigma = -1}", "robustness.e_m.sigma"),
+    ("robustness.e_m={dist = \"normal\", mean = 0, std = -1}", "robustness.e_m.std"),
+    ("robustness.e_m={dist = \"fixed\", value = -1}", "robustness.e_m.value"),
+    ("robustness.model_errors=\"each\"", "robustness.model_errors"),
+    ("robustness.noise.dq_std=-1", "robustness.noise.dq_std"),
+    ("robustness.noise.q_std=2", "robustness.noise.q_std"),
+    ("robustness.push.magnitude.dist=3", "robustness.push.magnitude.dist"),
+    ("robustness.push.magnitude={dist = \"uniform\", low = 1, high = \"x\"}",
+     "robustness.push.magnitude.high"),
+    ("robustness.push.probability=2", "robustness.push.probability"),
+    ("robustness.push.step=0", "robustness.push.step"), ("robustness.samples=0", "robustness.samples"),
+    ("robustness.seed=-1", "robustness.seed"), ("robustness.steps=0", "robustness.steps"),
+    ("robustness.tuning.ctc_lambda=[]", "robustness.tuning.ctc_lambda"),
+    ("robustness.tuning.smc_eta=[-1]", "robustness.tuning.smc_eta"),
+    ("robustness.tuning.smc_lambda=\"x\"", "robustness.tuning.smc_lambda"),
+    ("robustness.tuning.training_samples=0", "robustness.tuning.training_samples"),
+    ("robustness.tuning.training_seed=-1", "robustness.tuning.training_seed"),
+    ("robustness.worst=-1", "robustness.worst"),
+]
+SMC = "[controller]\nkind = \"smc\"\nlambda = 15\n"
+CTC = "[controller]\nkind = \"ctc\"\nlambda = 80\n"
+#: Controller-file keys the older corpus leaves out: (file text, key).
+CONTROLLER_FILES = [
+    (SMC + "alpha_from_sampling = \"yes\"", "controller.alpha_from_sampling"),
+    (SMC + "description = 3", "controller.description"), (SMC + "epsilon = -1", "controller.epsilon"),
+    (SMC + "eta_floor = -1", "controller.eta_floor"), (SMC + "eta_tube_dq = -1", "controller.eta_tube_dq"),
+    (CTC + "kd = -1", "controller.kd"), (CTC + "kp = \"x\"", "controller.kp"),
+    (SMC + "name = 3", "controller.name"),
+    (SMC + "[uncertainty]\ne_I = -2", "uncertainty.e_I"), (SMC + "[uncertainty]\ne_d = \"x\"", "uncertainty.e_d"),
+    (SMC + "[uncertainty]\ne_l = nan", "uncertainty.e_l"),
+    (SMC + "[sample]\ne_I = [-2, 0, 0, 0, 0]", "sample.e_I"), (SMC + "[sample]\ne_d = [0, 0]", "sample.e_d"),
+    (SMC + "[sample]\ne_l = \"x\"", "sample.e_l"), (SMC + "[sample]\ne_m = [0, 0, 0, 0, -1]", "sample.e_m"),
+    (SMC + "[sample]\nindex = -2", "sample.index"), (SMC + "[sample]\nnoise_dq_std = -1", "sample.noise_dq_std"),
+    (SMC + "[sample]\nnoise_q_std = \"x\"", "sample.noise_q_std"),
+    (SMC + "[sample]\nnoise_seed = -1", "sample.noise_seed"),
+    (SMC + "[sample]\npush_step = 1\npush_impulse = \"x\"", "sample.push_impulse"),
+    (SMC + "[sample]\npush_step = 0\npush_impulse = 1", "sample.push_step"),
+    (SMC + "[sample]\npush_time = -1\npush_impulse = 1", "sample.push_time"),
+]
+STUDY_BASE = ["robustness", "ctc", "--gait", "walk-control", "--study", "study-thesis"]
+
+
+@pytest.mark.parametrize("base,setting,key", MORE_SETS, ids=[k for _, _, k in MORE_SETS])
+def test_more_problem_keys_refuse_a_bad_value(base, setting, key, tmp_path, capsys):
+    _check([*base, "--set", setting, "--out", str(tmp_path / "o")], tmp_path / "o", capsys,
+           key, "--set")
+
+
+@pytest.mark.parametrize("setting,key", STUDY_SETS, ids=[k for _, k in STUDY_SETS])
+def test_study_keys_refuse_a_bad_value(setting, key, tmp_path, capsys):
+    _check([*STUDY_BASE, "--set", setting, "--out", str(tmp_path / "o")], tmp_path / "o",
+           capsys, key, "study-thesis.toml")
+
+
+@pytest.mark.parametrize("text,key", CONTROLLER_FILES, ids=[k for _, k in CONTROLLER_FILES])
+def test_controller_keys_refuse_a_bad_value(text, key, tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(text + "\n")
+    _check(["simulate", str(path), "--gait", "walk-control", "--out", str(tmp_path / "o")],
+           tmp_path / "o", capsys, key, path)
+
+
 @pytest.mark.parametrize("setting,key", PASSIVE)
 def test_limit_cycle_refuses_a_bad_value(setting, key, tmp_path, capsys):
     _check(["limit-cycle", str(P / ("simplest-walker.toml" if "foot_mass" in setting
@@ -61,25 +165,70 @@ def test_chain_gait_refuses_a_bad_value(setting, key, tmp_path, capsys):
             str(tmp_path / "o")], tmp_path / "o", capsys, key)
 
 
-def _schema_keys(command: str, problem: str, table: str, capsys) -> set[str]:
-    """The keys a table of a problem kind allows, from the command's own unknown-key
-    error."""
-    assert main([command, str(P / problem), "--set", f"{table}.zz_unknown=1", "--out",
-                 "/nonexistent/never"]) == 2
-    err = capsys.readouterr().err
-    listed = re.search(r"expected one of ([\w, ]+)", err)
-    assert listed, err
-    return {f"{table}.{k.strip()}" for k in listed.group(1).split(",")}
+NOWHERE = "/proc/gaitopt-never/x"          # an --out that is refused: nothing ever runs
 
 
-@pytest.mark.parametrize("command,problem,corpus,tables", [
-    ("limit-cycle", "compass-gait.toml", PASSIVE, ("passive", "terrain", "problem", "robot")),
-    ("chain-gait", "compass-gait-powered.toml", CHAIN, ("nlp", "terrain", "problem", "robot"))])
-def test_the_corpus_has_a_bad_value_of_every_schema_key(command, problem, corpus, tables,
-                                                        capsys):
-    keys = set().union(*(_schema_keys(command, problem, t, capsys) for t in tables))
-    covered = {s.split("=", 1)[0] for s, _ in corpus}
-    assert keys - covered == set(), f"keys without a bad-input case: {keys - covered}"
+def _allowed(argv, capsys) -> list[str] | None:
+    """The keys the table an unknown key was put in allows, from the command's error, or
+    None when the error is not an unknown key (the key is a leaf)."""
+    main([*argv, "--out", NOWHERE])
+    listed = re.search(r"unknown key; expected one of ([\w, ]+)", capsys.readouterr().err)
+    return None if listed is None else [k.strip() for k in listed.group(1).split(",")]
+
+
+def _problem_keys(base, table, capsys, depth=0) -> set[str]:
+    """Every leaf key under ``table`` of the problem file ``base`` reads (sub-tables
+    followed), from the code's own unknown-key messages."""
+    keys = _allowed([*base, "--set", f"{table}.zz_unknown=1"], capsys)
+    out = set()
+    for k in keys or []:
+        sub = _problem_keys(base, f"{table}.{k}", capsys, depth + 1) if depth < 3 else set()
+        out |= sub or {f"{table}.{k}"}
+    return out
+
+
+def _normalised(key: str) -> str:
+    """A distribution's fields are one schema wherever it sits (e_m, e_I, ..., a push)."""
+    return re.sub(r"^robustness\.(e_m|e_I|e_l|e_d|push\.magnitude)\.", "distribution.", key)
+
+
+@pytest.mark.slow          # ~15 s: one refused command per key of every schema
+def test_the_corpus_has_a_bad_value_of_every_schema_key(tmp_path, capsys):
+    import test_bad_input_corpus as old
+    schema = set()
+    for base, tables in [(D, ("problem", "params", "design", "initial", "injection",
+                              "integrator", "terrain")), (N, ("nlp", "terrain")), (S, ("sweep",)),
+                         (("limit-cycle", "compass-gait"), ("passive", "terrain", "problem",
+                                                            "robot")),
+                         (("chain-gait", "compass-gait-powered"), ("nlp", "terrain", "problem",
+                                                                   "robot")),
+                         (STUDY_BASE, ("robustness",))]:
+        for t in tables:
+            found = _problem_keys(list(base), t, capsys)
+            assert found, (base, t)
+            schema |= {f"{base[0]}:{k}" for k in found}
+    for table, head in (("controller", SMC), ("uncertainty", SMC + "[uncertainty]\n"),
+                        ("sample", SMC + "[sample]\n")):
+        path = tmp_path / f"{table}.toml"
+        path.write_text(head + ("zz_unknown = 1\n" if table != "controller" else
+                                "zz_unknown = 1\n"))
+        keys = _allowed(["simulate", str(path), "--gait", "walk-control"], capsys)
+        assert keys, table
+        schema |= {f"controller:{table}.{k}" for k in keys}
+    problem = ([(b[0], s.split("=", 1)[0]) for b, s, _ in MORE_SETS]
+               + [("design", s.split("=", 1)[0]) for s, _ in old.DESIGN_SETS if isinstance(s, str)]
+               + [("design", s[-1].split("=", 1)[0]) for s, _ in old.DESIGN_SETS
+                  if isinstance(s, tuple)]
+               + [("optimize", s.split("=", 1)[0]) for s, _ in old.NLP_SETS]
+               + [("sweep", s.split("=", 1)[0]) for s, _ in old.SWEEP_SETS]
+               + [("limit-cycle", s.split("=", 1)[0]) for s, _ in PASSIVE]
+               + [("chain-gait", s.split("=", 1)[0]) for s, _ in CHAIN]
+               + [("robustness", k) for _, k in STUDY_SETS]
+               + [("controller", k) for _, k in CONTROLLER_FILES + old.CONTROLLERS])
+    covered = {f"{c}:{_normalised(k)}" for c, k in problem}
+    missing = {k for k in schema if f"{k.split(':')[0]}:{_normalised(k.split(':')[1])}"
+               not in covered}
+    assert not missing, f"schema keys without a bad-input case: {sorted(missing)}"
 
 
 @pytest.mark.parametrize("command,problem,use", [
@@ -247,3 +396,39 @@ def test_a_killed_runs_compiler_passes_are_stopped_by_the_next_build(tmp_path):
     finally:
         for p in procs.values():
             p.kill()
+
+
+#: One user mistake per command (with those of tests/test_bad_input_corpus.py, every
+#: command of the parser has at least one).
+EVERY_COMMAND = [
+    (["model", "--params", "no-such-robot"], "no-such-robot"),
+    (["energy", "thesis-case4", "walk-0.4m"], "problem.kind"),
+    (["sweep", "walk-0.4m"], "sweep"),
+    (["optimize", "thesis-case4"], "problem.kind"),
+    (["export", "ctc", "--out", ""], "empty output path"),
+    (["bench", "--out", "{tmp}"], "is a folder"),
+    (["results-doc", "{tmp}", "--out", "{tmp}/r.md"], "reproduce folder"),
+    (["examples", "--copy", ""], "--copy"),
+    (["limit-cycle", "compass-gait", "--set", "passive.period=0"], "passive.period"),
+    (["chain-gait", "compass-gait-powered", "--set", "nlp.intervals=1"], "nlp.intervals"),
+    (["robustness", "ctc", "--gait", "walk-control", "--study", "study-thesis", "--workers",
+      "0"], "--workers"),
+]
+
+
+@pytest.mark.parametrize("argv,name", EVERY_COMMAND, ids=[a[0] for a, _ in EVERY_COMMAND])
+def test_every_command_refuses_a_mistake_cleanly(argv, name, tmp_path, capsys):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    out = tmp_path / "o"
+    if "--out" not in argv and argv[0] not in ("model", "examples"):
+        argv = argv + ["--out", str(out)]
+    _check(argv, out, capsys, name)
+
+
+def test_every_command_has_a_case_in_the_corpus():
+    import test_bad_input_corpus as old
+    from gaitopt.app.cli import build_parser
+    seen = {a[0] for a, _ in EVERY_COMMAND + old.COMMAND_LINES}
+    seen |= {"design", "optimize", "sweep", "simulate", "limit-cycle", "chain-gait",
+             "robustness"}                   # the --set and file corpora above and there
+    assert set(build_parser().commands) - seen == set()

@@ -19,7 +19,7 @@ from typing import Callable, Sequence
 
 from gaitopt.analysis.robustness import LoopRecipe, walk_batch, warm
 from gaitopt.control.spec import Sample
-from gaitopt.core.errors import SpecError
+from gaitopt.core.errors import SolverError, SpecError
 
 #: Dask settings of a local cluster's workers: no statistical profiler, slow ticks and
 #: monitors (each wakes the worker's event loop, which takes the GIL from the walking
@@ -113,9 +113,13 @@ def _client(workers: int, scheduler: str | None):
                             key="--scheduler") from None
     # workers start with SIGINT ignored (a Python child keeps an ignored SIGINT): Ctrl-C in a
     # terminal reaches the whole process group, and only this process should act on it
-    with dask.config.set(QUIET_WORKERS), _no_interrupts():
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
+    try:
+        with dask.config.set(QUIET_WORKERS), _no_interrupts():
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=40)
+    except (RuntimeError, OSError, TimeoutError) as exc:   # a worker that cannot start
+        raise SolverError(f"could not start a local Dask cluster of {workers} worker "
+                          f"processes ({exc}); run serially with --workers 1") from None
     return Client(cluster), cluster
 
 

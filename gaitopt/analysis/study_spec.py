@@ -242,6 +242,7 @@ def parse_study(data: Mapping[str, Any], source: str = "<study>") -> StudySpec:
         r = top.sub("robustness", ("samples", "seed", "steps", "model_errors",
                                    *SAMPLE_QUANTITIES, "push", "noise", "design_case",
                                    "batch", "worst", "description", "tuning"))
+        r.string("description", "")                 # checked, though only people read it
         errors = tuple(parse_distribution(r.data[k], f"robustness.{k}", error=True)
                        if r.has(k) else Distribution() for k in SAMPLE_QUANTITIES)
         p = r.sub("push", ("probability", "step", "magnitude"))

@@ -145,6 +145,7 @@ def cmd_results_doc(args: argparse.Namespace) -> int:
     summary.json (and a bench file), every number read from them."""
     import json
     from gaitopt.app.results_doc import render
+    io.check_output_file(args.out)
     folder = Path(args.folder)
     try:
         io.require_complete(folder, "REPORT.md")        # a finished reproduce folder

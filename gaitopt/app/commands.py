@@ -387,6 +387,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from gaitopt.app.bench import format_table, run_bench
     from gaitopt.app import io
+    if args.out:
+        io.check_output_file(args.out)             # before the minutes of timing
     progress = Progress(args.quiet, interval=0.0)
     result = run_bench(progress)
     progress.done()

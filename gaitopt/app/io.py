@@ -136,6 +136,25 @@ def check_output_location(out: str | Path) -> Path:
     return path
 
 
+def check_output_file(out: str | Path) -> Path:
+    """A file path that can be written (``--out FILE``): not empty, not a folder, not under a
+    file, its folder writable.  SpecError naming it otherwise — before any work is done."""
+    if str(out).strip() == "":
+        raise SpecError("an empty output path; give a file, e.g. --out bench.json",
+                        source="--out")
+    path = Path(out)
+    if path.is_dir():
+        raise SpecError("output path is a folder; give a file name", source=str(out))
+    parent = path.absolute().parent
+    for anc in [parent, *parent.parents]:
+        if anc.exists():
+            if not anc.is_dir():
+                raise SpecError(f"output path is under a file ({anc})", source=str(out))
+            _probe_writable(anc, out)
+            break
+    return path
+
+
 def _probe_writable(folder: Path, out) -> None:
     """Create and remove an empty folder in ``folder``: what the permission bits do not
     tell (a read-only file system, an immutable folder, a root user) shows up here, before

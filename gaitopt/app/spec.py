@@ -107,6 +107,7 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
         top = Table(data, "", ("problem", "params", "design", "initial", "injection",
                                "integrator", "nlp", "sweep", "terrain"))
         prob = top.sub("problem", ("name", "kind", "description"))
+        prob.string("description", "")              # checked, though only people read it
         kind = prob.string("kind", "design", choices=KINDS)
         name = prob.string("name", Path(source).stem)
         params = BipedParams.from_mapping(data.get("params", {"preset": "thesis"}))

@@ -234,6 +234,7 @@ def parse_controller(data: Mapping[str, Any], source: str = "<controller>") -> C
             unc = Uncertainty("custom" if any(u.has(k) for k in ("e_m", "e_I", "e_l", "e_d"))
                               else "none", u.number("e_m", 0.0), u.number("e_I", 0.0),
                               u.number("e_l", 0.0), u.number("e_d", 0.0))
+        c.string("description", "")                  # checked, though only people read it
         return ControllerSpec(
             name=c.string("name", source.rsplit("/", 1)[-1].removesuffix(".toml")),
             kind=kind, lam=c.number("lambda", 1.0 if hzd else None, required=not hzd,

@@ -59,6 +59,10 @@ def read_gait(path: str | Path) -> Gait:
         raise SpecError(f"not a readable gait.npz ({exc.__class__.__name__})",
                         source=source) from None
     required = ("t", "q", "dq", "ddq")
+    if "theta" in d and "q" not in d:
+        raise SpecError("a chain robot's gait (gaitopt chain-gait writes theta, not q): the "
+                        "closed loop, stability and robustness walk the five-link robot's "
+                        "gaits (from design or optimize)", source=source, key="theta")
     for k in required:
         if k not in d:
             raise SpecError("missing array; expected t, q, dq, ddq", source=source, key=k)
