@@ -271,18 +271,15 @@ def test_a_push_past_the_walk_is_never_moved(tmp_path):
     assert draw_sample(study, 0, 1.0).push.step == 4
 
 
-def test_a_gait_file_with_a_constant_fine_grid_is_refused(tmp_path, capsys):
-    from gaitopt.app.io import read_gait
-    src = tmp_path / "src"
-    assert main(["optimize", "walk-0.4m", "--out", str(src), "-q"]) == 0
-    d = dict(np.load(src / "gait.npz"))
+def test_a_gait_file_with_a_constant_fine_grid_is_refused(tmp_path, capsys, smooth24_gait):
+    from gaitopt.core.gait_file import gait_arrays
+    d = gait_arrays(smooth24_gait)
+    assert "t_fine" in d and d["t_fine"][-1] > d["t_fine"][0]       # the file it came from
     d["t_fine"] = np.full_like(d["t_fine"], 0.5)
     bad = tmp_path / "bad.npz"
     np.savez(bad, **d)
     _check(["simulate", "ctc", "--gait", str(bad), "--out", str(tmp_path / "o")],
            tmp_path / "o", capsys, "t_fine", "bad.npz")
-    g = read_gait(src / "gait.npz")                     # the file it came from is fine
-    assert g.info["t_fine"][-1] > g.info["t_fine"][0]
 
 
 def test_a_stairs_gait_file_carries_its_stairs(tmp_path, smooth24_gait):
