@@ -174,7 +174,6 @@ class BipedModel:
         # ---- impact and support exchange (eqs. 2.28-2.47)
         for name, fn in build_impact_functions(p, self.M, self.R).items():
             setattr(self, name, fn)
-
         self.point_names = POINT_NAMES
         self._robot_interface()
         self.build_time_s = time.perf_counter() - t0
