@@ -3,6 +3,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from gaitopt.app.cli import main
 
@@ -28,6 +29,7 @@ def test_design_writes_gait_summary_and_figures(tmp_path):
     assert not list(out.glob(".*tmp"))
 
 
+@pytest.mark.slow          # 3 s: four designs; CI runs the slow checks too
 def test_energy_comparison_table(tmp_path):
     out = tmp_path / "energy"
     files = [str(ROOT / f"problems/thesis-case{k}.toml") for k in (1, 4)]

@@ -67,6 +67,7 @@ def test_an_impasse_between_outputs_is_located_as_well_as_by_runs(case4, k):
     assert np.abs(x - x_ref).max() <= 1e-6
 
 
+@pytest.mark.slow          # 7 s: a start-energy search twice; CI runs the slow checks too
 @pytest.mark.skipif(default_workers() < 2, reason="needs two cores and fork")
 def test_the_scan_on_two_processes_designs_what_one_process_designs():
     """A short start-energy search of case 4 (three grid points and the halving rounds) on

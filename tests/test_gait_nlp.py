@@ -125,6 +125,7 @@ def test_infeasible_problem_reports_ipopt_status_and_worst_constraint(extra, tmp
     assert not (out / "summary.json").exists()
 
 
+@pytest.mark.slow          # 3 s: three solves; CI runs the slow checks too
 def test_objective_weights_are_parameters_and_continuation_lowers_the_work(model):
     """One built NLP serves other objective weights: solve_problem's torque-squared first
     stage, continued to positive work, ends with no more positive work than that first

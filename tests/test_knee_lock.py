@@ -164,3 +164,20 @@ def test_a_heel_strike_before_the_knee_strike_is_refused(walker):
         walker.event_times(np.array([-0.1, -0.1, 1.13, -0.11]))
     T1, T2 = walker.event_times(np.array([-0.24, -0.24, 1.13, -0.11]))
     assert 0.3 < T1 < 0.4 and 0.1 < T2 < 0.3
+
+
+def test_the_step_maps_jacobian_is_its_central_differences(walker):
+    """Off the cycle (at the listed state), ∂P/∂s with both event times eliminated against
+    central differences of the step map itself, events located anew in each (h = 1e-6;
+    agreement 1e-5 of the largest entry): dropping the knee strike's saltation term, or
+    both, is caught here in the default suite."""
+    s = LISTED + np.array([0.01, -0.01, 0.02, 0.01])
+    DP = walker.step_jacobian(s)
+    h, cols = 1e-6, []
+    for k in range(len(s)):
+        e = np.zeros(len(s))
+        e[k] = h
+        cols.append((walker.step(s + e)[0] - walker.step(s - e)[0]) / (2 * h))
+    fd = np.array(cols).T
+    assert np.abs(DP - fd).max() <= 1e-5 * np.abs(fd).max()
+    assert np.abs(fd).max() > 0.1                       # a real map, not a vanishing one

@@ -54,6 +54,7 @@ def test_the_image_of_the_map_lies_on_the_post_impact_manifold(soft):
                                atol=1e-12)
 
 
+@pytest.mark.slow          # 6 s: six stability analyses; CI runs the slow checks too
 def test_multipliers_shrink_as_lambda_grows_and_newton_finds_an_unstable_cycle(model, gait,
                                                                                soft):
     rho = {5.0: soft[1].spectral_radius}

@@ -137,6 +137,20 @@ class KneedStepMap:
         s_next = np.array(self.parts(np.r_[s, T1, T2])[3]).ravel()
         return s_next, T1 + T2
 
+    def step_jacobian(self, s) -> np.ndarray:
+        """∂P/∂s of the step map at ``s`` (not only at a fixed point), both event times
+        eliminated (module docstring)."""
+        s = np.asarray(s, float)
+        return self.jacobian_at(np.r_[s, self.event_times(s)])
+
+    def jacobian_at(self, z) -> np.ndarray:
+        """DP = (J_ss + I) − J_sT J_gT⁻¹ J_gs from the residual's Jacobian at z = (s, T₁,
+        T₂) with g₁ = g₂ = 0 there: the saltation of both events, the knee strike's and
+        the heel strike's."""
+        m = self.m
+        J = np.array(self.residual(np.asarray(z, float))[1])
+        return (J[:m, :m] + np.eye(m)) - J[:m, m:] @ np.linalg.solve(J[m:, m:], J[m:, :m])
+
     # -------------------------------------------------------------- cycle
     def limit_cycle(self, s0, T0: float | None = None, max_iter: int = 40,
                     tol: float = 1e-11) -> LimitCycle:
@@ -147,9 +161,7 @@ class KneedStepMap:
         z, res, it = newton_fixed_point(self.residual, np.r_[s0, T1, T2], n_times=2,
                                         max_iter=max_iter, tol=tol)
         m = self.m
-        r, J = (np.array(v) for v in self.residual(z))
-        DP = (J[:m, :m] + np.eye(m)) - J[:m, m:] @ np.linalg.solve(J[m:, m:], J[m:, :m])
-        mult = np.linalg.eigvals(DP)
+        mult = np.linalg.eigvals(self.jacobian_at(z))
         mult = mult[np.argsort(-np.abs(mult))]
         s, T1, T2 = z[:m], float(z[m]), float(z[m + 1])
         xl2 = np.array(self.parts(z)[2]).ravel()

@@ -5,6 +5,7 @@ array; writing goes through :func:`gaitopt.app.io.write_gait` (atomic).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import zipfile
@@ -41,7 +42,40 @@ def gait_arrays(gait: Gait) -> dict[str, np.ndarray]:
     if hs is not None:
         arrays.update(hs_q=hs.q, hs_dq_minus=hs.dq_minus, hs_dq_plus=hs.dq_plus,
                       hs_q_next=hs.q_next, hs_dq_next=hs.dq_next, hs_impulse=hs.impulse)
+    arrays["checksums_json"] = np.array(json.dumps(checksums(arrays)))
     return arrays
+
+
+def _fingerprint(a) -> str:
+    a = np.asarray(a)
+    h = hashlib.sha256(f"{a.dtype.str}{a.shape}".encode())
+    h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()[:16]
+
+
+def checksums(arrays: dict) -> dict[str, str]:
+    """A fingerprint of each array (its bytes, dtype and shape), written beside them so that
+    a file whose arrays were swapped or edited afterwards is detected when it is read."""
+    return {k: _fingerprint(v) for k, v in arrays.items() if k not in ("checksums_json",
+                                                                        "params_json")}
+
+
+def _check_fingerprints(d: dict, source: str) -> None:
+    """Every array the file's checksums_json lists is there, with the bytes it was written
+    with (a file without checksums, from before them or another tool, is read as it is)."""
+    if "checksums_json" not in d:
+        return
+    try:
+        want = json.loads(str(d["checksums_json"]))
+        assert isinstance(want, dict)
+    except (ValueError, AssertionError):
+        raise SpecError("checksums_json is not a checksum record", source=source,
+                        key="checksums_json") from None
+    for k, fp in want.items():
+        if k not in d or _fingerprint(d[k]) != fp:
+            raise SpecError("does not match the checksum written with it: the file's arrays "
+                            "were swapped or edited after gaitopt wrote them (if on purpose, "
+                            "drop checksums_json)", source=source, key=k)
 
 
 def read_gait(path: str | Path) -> Gait:
@@ -74,6 +108,7 @@ def read_gait(path: str | Path) -> Gait:
         if not np.issubdtype(d[k].dtype, np.number) or not np.isfinite(d[k]).all():
             raise SpecError("contains NaN, inf or non-numbers", source=source, key=k)
     _check_arrays(d, n, source)
+    _check_fingerprints(d, source)           # swaps that every shape and value check passes
     zeros5, zeros1 = np.zeros((n, 5)), np.zeros(n)
     injections = tuple(Injection(t=float(t), dV=float(v), dq_jump=tuple(j), kind="recorded",
                                  monitor_before=math.nan, monitor_after=math.nan)

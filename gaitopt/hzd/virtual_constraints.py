@@ -43,12 +43,6 @@ def bezier(alpha, s):
     return sum(alpha[:, k] * comb(M, k) * s ** k * (1 - s) ** (M - k) for k in range(M + 1))
 
 
-def bezier_derivative_coefficients(alpha: np.ndarray) -> np.ndarray:
-    """The coefficients of dh/ds (degree M - 1): M (α_{k+1} - α_k)."""
-    M = alpha.shape[1] - 1
-    return M * (alpha[:, 1:] - alpha[:, :-1])
-
-
 def phase_expression(model: BipedModel, q):
     """θ(q): the angle from the vertical of the line from the stance foot to the hip."""
     hip = model.joint_positions(q)[:, 2]
