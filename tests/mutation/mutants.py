@@ -26,6 +26,7 @@ class Mutant:
     new: str
     tests: tuple[str, ...]
     why: str = ""
+    slow: bool = False          # its tests include slow ones (run with -m "slow or not slow")
 
 
 MODEL = ("tests/test_model.py", "tests/test_impact.py")
@@ -277,7 +278,8 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant("scan_worker_designs_another_start", "gaitopt/design/start_energy.py",
            "    return designer.design(q0, dq0, replace(injection, start_energy=E0))\n",
            "    return designer.design(q0, dq0, replace(injection, start_energy=E0 * 1.001))\n",
-           ("tests/test_event_location.py",), "a worker of the scan designs at another start"),
+           ("tests/test_event_location.py::test_the_scan_on_two_processes_designs_what_one_process"
+            "_designs",), "a worker of the scan designs at another start", slow=True),
     Mutant("outputs_ignore_stops", "gaitopt/design/step_run.py",
            "        if bad.size:\n            return self.stops(rows[last])\n",
            "        if False:\n            return self.stops(rows[last])\n", DESIGN,

@@ -53,8 +53,9 @@ def _run_one(m: Mutant, tree: Path, timeout: float) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONDONTWRITEBYTECODE": "1"}
     t0 = time.perf_counter()
     try:
+        marks = ["-m", "slow or not slow"] if m.slow else []     # its tests include slow ones
         proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p",
-                               "no:cacheprovider", *m.tests], cwd=tree, env=env,
+                               "no:cacheprovider", *marks, *m.tests], cwd=tree, env=env,
                               capture_output=True, text=True, timeout=timeout)
         rc, tail = proc.returncode, (proc.stdout + proc.stderr).strip().splitlines()[-3:]
     except subprocess.TimeoutExpired:
