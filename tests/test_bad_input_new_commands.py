@@ -429,3 +429,12 @@ def test_every_command_has_a_case_in_the_corpus():
     seen |= {"design", "optimize", "sweep", "simulate", "limit-cycle", "chain-gait",
              "robustness"}                   # the --set and file corpora above and there
     assert set(build_parser().commands) - seen == set()
+
+
+def test_an_empty_continuation_means_none():
+    """``nlp.continuation = []`` (the report's level-ground variant of a slope file) is no
+    continuation, not a mistake."""
+    from gaitopt.app.chain_gait import load_chain_gait_problem
+    prob = load_chain_gait_problem(P / "kneed-walker-slope.toml",
+                                   ["terrain.slope=0.0", "nlp.continuation=[]"])
+    assert prob.continuation == () and prob.slope == 0.0

@@ -70,7 +70,7 @@ def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
         if not spec.period_max > spec.period_min:
             raise SpecError("must be > period_min", key="nlp.period_max")
         cont = n.numbers("continuation", (), minimum=-0.3, longest=20) \
-            if n.has("continuation") else ()
+            if n.data.get("continuation", []) != [] else ()     # [] or absent: none
         if any(abs(v) > 0.3 for v in cont):
             raise SpecError("slopes must lie in [-0.3, 0.3] rad", key="nlp.continuation")
         return ChainGaitProblem(name=p.string("name", path.stem), robot=robot,
