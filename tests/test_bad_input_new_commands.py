@@ -257,10 +257,16 @@ def test_a_file_of_another_kind_is_named_by_its_kind(command, problem, use, tmp_
      "hzd-io.toml"),
     (["optimize", "walk-0.4m", "--set", "nlp..intervals=10"], "nlp..intervals"),
 ])
-def test_command_line_values_are_checked_before_work(argv, key, tmp_path, capsys):
-    t0 = time.perf_counter()
+def test_command_line_values_are_checked_before_work(argv, key, tmp_path, capsys,
+                                                     monkeypatch):
+    """Refused before the reference gait is even loaded (no solve, no walk), except the
+    HZD controller's refusal, which needs to know whether the gait is an HZD gait."""
+    from gaitopt.app import workflows
+    if "hzd-io" not in argv:
+        def no_work(*a, **k):
+            raise AssertionError("the reference gait was loaded before the refusal")
+        monkeypatch.setattr(workflows, "load_reference_gait", no_work)
     _check(argv + ["--out", str(tmp_path / "o")], tmp_path / "o", capsys, key)
-    assert time.perf_counter() - t0 < 5.0             # refused before any solve or walk
 
 
 def test_a_push_past_the_walk_is_never_moved(tmp_path):
@@ -315,13 +321,18 @@ def test_a_problem_file_with_a_byte_order_mark_reads_as_without(tmp_path):
     assert load_problem(bom).design == load_problem(P / "thesis-case4.toml").design
 
 
-def test_an_output_folder_that_holds_other_files_is_refused_before_the_solve(tmp_path, capsys):
+def test_an_output_folder_that_holds_other_files_is_refused_before_the_solve(tmp_path, capsys,
+                                                                            monkeypatch):
     out = tmp_path / "mine"
     out.mkdir()
     (out / "notes.txt").write_text("keep me")
-    t0 = time.perf_counter()
+    from gaitopt.app import workflows
+
+    def no_solve(*a, **k):
+        raise AssertionError("solved before the output folder was checked")
+    monkeypatch.setattr(workflows, "run_optimize", no_solve)
     assert main(["optimize", "walk-0.4m", "--out", str(out)]) == 2
-    assert "notes.txt" in capsys.readouterr().err and time.perf_counter() - t0 < 2.0
+    assert "notes.txt" in capsys.readouterr().err
     assert (out / "notes.txt").read_text() == "keep me"
 
 

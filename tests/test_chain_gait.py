@@ -57,7 +57,9 @@ def _work_equals_energy_change(model: ChainModel, g) -> None:
     assert W == pytest.approx(dE, rel=0.05, abs=0.01)
 
 
-@pytest.mark.parametrize("robot,length", [("compass-gait", 0.4), ("kneed-walker", 0.3)])
+@pytest.mark.parametrize("robot,length", [
+    ("compass-gait", 0.4),
+    pytest.param("kneed-walker", 0.3, marks=pytest.mark.slow)])      # 4 s; CI runs it
 def test_powered_gaits_on_flat_ground_and_a_slope(robot, length):
     """Hip (and knee) torque, no ankle torque; level ground, then slopes up to 0.05 rad,
     each from the last (continuation; a cold start on the slope finds a poor local

@@ -163,6 +163,7 @@ def test_verifier_fails_a_gait_that_touches_the_ground_when_clearance_is_asked(m
     assert any("touches the ground" in f or "below ground" in f for f in ver.failures)
 
 
+@pytest.mark.slow          # 3 s: ten steps by DOP853; CI runs the slow checks too
 def test_fixed_step_loop_is_within_its_stated_accuracy_of_dop853(model, solved):
     """The default integrator (2 RK4 steps per 2 ms period) against the same sampled loop
     integrated by DOP853 at rtol 1e-10: heel-strike angles within 1e-6 rad (the stated

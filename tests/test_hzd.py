@@ -119,6 +119,7 @@ def test_io_law_gives_the_linear_output_dynamics_and_no_ankle_torque(rabbit, vc,
 
 
 # ------------------------------------------------------------------ the HZD NLP
+@pytest.mark.slow          # 7 s with the HZD gait's solve; CI runs the slow checks too
 def test_hzd_gait_lies_on_its_manifold_and_is_invariant_through_the_impact(rabbit, hzd_gait):
     h = hzd_gait.info["hzd"]
     alpha, q, dq = h["alpha"], hzd_gait.q, hzd_gait.dq
@@ -143,12 +144,14 @@ def test_hzd_gait_lies_on_its_manifold_and_is_invariant_through_the_impact(rabbi
     assert h["decoupling_condition_max"] < 1e3
 
 
+@pytest.mark.slow          # the HZD gait's solve; CI runs the slow checks too
 def test_a_solved_gait_knows_its_robot(rabbit, hzd_gait):
     """A closed loop built on the in-memory gait walks RABBIT, not the default preset."""
     from gaitopt.app.workflows import gait_model
     assert gait_model(hzd_gait).params == rabbit.params
 
 
+@pytest.mark.slow          # the HZD gait's solve; CI runs the slow checks too
 def test_restricted_map_is_affine_with_the_gait_as_its_fixed_point(rabbit, hzd_gait):
     r = restricted_map_of_gait(rabbit, hzd_gait)
     assert r.affinity_error < 1e-9 and r.manifold_error < 1e-6

@@ -38,6 +38,7 @@ def test_a_failed_run_leaves_the_old_result_untouched(tmp_path):
     assert _leftovers(tmp_path) == []
 
 
+@pytest.mark.slow          # 3 s: two solves; CI runs the slow checks too
 def test_a_second_run_replaces_the_first_whole(tmp_path):
     out = tmp_path / "d"
     assert main(["design", CASE4, "--out", str(out), "-q"]) == 0
@@ -105,6 +106,7 @@ def test_simulate_takes_the_true_robot_from_the_gait(tmp_path):
     assert s["model_params"]["m"] == [2.0, 5.0, 15.0, 5.0, 2.0]
 
 
+@pytest.mark.slow          # 3 s: a solve and a refusal; CI runs the slow checks too
 def test_a_guess_made_with_other_parameters_is_refused(tmp_path, capsys):
     out = tmp_path / "d"
     assert main(["design", CASE4, "--out", str(out), "-q", "--set",
