@@ -252,16 +252,21 @@ def test_a_file_of_another_kind_is_named_by_its_kind(command, problem, use, tmp_
     (["robustness", "ctc", "--gait", "walk-control", "--study", "study-thesis", "--set",
       "robustness.e_m={dist = \"normal\", mean = 0.0, std = 0.1, low = 5.0, high = 6.0}"],
      "robustness.e_m.low"),
-    (["simulate", "hzd-io", "--gait", "walk-control"], "hzd-io.toml"),
+    (["simulate", "hzd-io", "--gait", "{gait}"], "hzd-io.toml"),
     (["robustness", "hzd-io", "--gait", "hzd-rabbit", "--study", "study-thesis"],
      "hzd-io.toml"),
     (["optimize", "walk-0.4m", "--set", "nlp..intervals=10"], "nlp..intervals"),
 ])
 def test_command_line_values_are_checked_before_work(argv, key, tmp_path, capsys,
-                                                     monkeypatch):
+                                                     monkeypatch, smooth24_gait):
     """Refused before the reference gait is even loaded (no solve, no walk), except the
-    HZD controller's refusal, which needs to know whether the gait is an HZD gait."""
+    HZD controller's refusal, which needs to know whether the gait is an HZD gait (here a
+    gait file that is not one)."""
     from gaitopt.app import workflows
+    from gaitopt.app.io import write_gait
+    if "{gait}" in argv:
+        argv = [str(write_gait(tmp_path / "gait.npz", smooth24_gait)) if a == "{gait}" else a
+                for a in argv]
     if "hzd-io" not in argv:
         def no_work(*a, **k):
             raise AssertionError("the reference gait was loaded before the refusal")

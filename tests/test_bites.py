@@ -464,6 +464,7 @@ def test_the_chain_robots_computed_torque_is_its_definition(rng):
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
 
 
+@pytest.mark.slow          # 6 s with an empty compile cache: a closed loop and its step map
 def test_the_step_maps_heel_strike_lies_on_the_guard(model, smooth24_gait):
     """The step map's Newton on the guard (the swing foot's height) ends on it to 1e-12 m;
     a step in the wrong direction would leave it a control period's travel away."""
