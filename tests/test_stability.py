@@ -106,6 +106,7 @@ def test_fixed_point_with_continuous_torque_is_near_the_reference_and_moves_with
     assert moved[0] < 0.1
 
 
+@pytest.mark.slow          # 7 s with an empty compile cache; CI runs the slow checks too
 def test_a_controller_that_cannot_walk_has_no_fixed_point(model, gait, tmp_path, capsys):
     """λ → 0 with a wrong model (200 %): the feed-forward alone cannot walk."""
     with pytest.raises(SolverError, match="no fixed point"):
@@ -123,6 +124,7 @@ def test_a_controller_that_cannot_walk_has_no_fixed_point(model, gait, tmp_path,
     assert not out.exists()
 
 
+@pytest.mark.slow          # 10 s with an empty compile cache; CI runs the slow checks too
 def test_stability_cli_writes_the_contract_keys(model, gait, tmp_path):
     import json
     from gaitopt.app import io

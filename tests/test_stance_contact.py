@@ -113,6 +113,7 @@ def test_the_ground_reaction_is_the_flight_models_force_on_the_stance_foot(model
         assert np.abs(a - b).max() < 1e-9 * max(1.0, np.abs(a).max())
 
 
+@pytest.mark.slow          # 6 s: a DOP853 reference walk; CI runs the slow checks too
 def test_the_walks_extremes_are_the_true_ones_between_samples(model, pinned_walk):
     """The summary's extremes against a dense reference; period-start samples alone miss
     the least normal force by far."""
