@@ -122,16 +122,7 @@ def check_output_location(out: str | Path) -> Path:
         raise SpecError("output path is a dangling link", source=str(out))
     if path.exists() and not path.is_dir():
         raise SpecError("output path exists and is not a folder", source=str(out))
-    parent = path.absolute().parent
-    for anc in [parent, *parent.parents]:
-        if anc.exists():
-            if not anc.is_dir():
-                raise SpecError(f"output path is under a file ({anc})", source=str(out))
-            if not os.access(anc, os.W_OK | os.X_OK):
-                raise SpecError(f"cannot write into {anc} (permission denied)",
-                                source=str(out))
-            _probe_writable(anc, out)
-            break
+    _check_writable_parent(path, out)
     _check_replaceable(path)
     return path
 
@@ -145,14 +136,23 @@ def check_output_file(out: str | Path) -> Path:
     path = Path(out)
     if path.is_dir():
         raise SpecError("output path is a folder; give a file name", source=str(out))
+    _check_writable_parent(path, out)
+    return path
+
+
+def _check_writable_parent(path: Path, out) -> None:
+    """The nearest existing folder above ``path`` is a folder (not a file) that can be
+    written into (the folders below it are created then)."""
     parent = path.absolute().parent
     for anc in [parent, *parent.parents]:
         if anc.exists():
             if not anc.is_dir():
                 raise SpecError(f"output path is under a file ({anc})", source=str(out))
+            if not os.access(anc, os.W_OK | os.X_OK):
+                raise SpecError(f"cannot write into {anc} (permission denied)",
+                                source=str(out))
             _probe_writable(anc, out)
-            break
-    return path
+            return
 
 
 def _probe_writable(folder: Path, out) -> None:
