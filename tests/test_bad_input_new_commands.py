@@ -210,8 +210,7 @@ def test_the_corpus_has_a_bad_value_of_every_schema_key(tmp_path, capsys):
     for table, head in (("controller", SMC), ("uncertainty", SMC + "[uncertainty]\n"),
                         ("sample", SMC + "[sample]\n")):
         path = tmp_path / f"{table}.toml"
-        path.write_text(head + ("zz_unknown = 1\n" if table != "controller" else
-                                "zz_unknown = 1\n"))
+        path.write_text(head + "zz_unknown = 1\n")
         keys = _allowed(["simulate", str(path), "--gait", "walk-control"], capsys)
         assert keys, table
         schema |= {f"controller:{table}.{k}" for k in keys}
