@@ -451,16 +451,16 @@ def test_computed_torques_gains_are_their_definition(model, rng):
 def test_the_chain_robots_computed_torque_is_its_definition(rng):
     """The chain robots' CTC (thesis ch. 4 on a model file's robot) against D(θ̈_d − 2λ ė −
     λ² e) + h + G written out with NumPy."""
-    from gaitopt.control.chain_loop import ChainCTCLoop
+    from gaitopt.control.laws import parametric_law
     from gaitopt.model.robot import load_robot
     robot = load_robot("kneed-walker")
     lam = 13.0
-    loop = ChainCTCLoop(robot, robot, SimpleNamespace(), lam=lam)
+    law = parametric_law("ctc", robot)
     th, dth, thd, dthd, ddthd = (rng.uniform(-0.3, 0.3, robot.n) for _ in range(5))
     e, de = th - thd, dth - dthd
     want = (np.array(robot.mass_matrix(th)) @ (ddthd - 2 * lam * de - lam ** 2 * e)
             + np.array(robot.bias(th, dth)).ravel() + np.array(robot.gravity(th)).ravel())
-    got = np.array(loop._law(th, dth, thd, dthd, ddthd)).ravel()
+    got = np.array(law(th, dth, thd, dthd, ddthd, np.r_[lam, 0.2, np.zeros(robot.n)])).ravel()
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
 
 

@@ -116,29 +116,6 @@ def test_chain_gait_command_and_its_errors(tmp_path):
     assert "Traceback" not in r.stderr and not (tmp_path / "b").exists()
 
 
-@pytest.mark.slow          # several seconds; CI runs the slow checks too
-def test_ctc_walks_a_fully_actuated_kneed_walker():
-    """CTC on the chain model (any fully actuated robot): with the exact model five heel
-    strikes, each physical and at the reference's step time to 1 %, the error (eq. 5.1)
-    small; with the hip 20 % heavier than the controller believes, it still walks, with a
-    larger error; a robot without an ankle motor is refused."""
-    from dataclasses import replace
-    from gaitopt.control.chain_loop import ChainCTCLoop
-    robot = load_chain(ROOT / "problems/robots/kneed-walker.toml")
-    model = ChainModel(robot, 0.0)
-    gait = solve_chain_gait(model, ChainGaitSpec(intervals=40, step_length=0.3,
-                                                 actuated=(True,) * 4, period_max=1.5))
-    exact = ChainCTCLoop(model, model, gait, actuated=(True,) * 4).walk(5)
-    assert not exact.fell and exact.steps == 5
-    np.testing.assert_allclose(np.diff(np.r_[0.0, exact.step_times]), gait.T, rtol=0.01)
-    assert exact.error.mean() < 5e-3
-    heavy = ChainModel(replace(robot, hip_mass=1.2 * robot.hip_mass), 0.0)
-    off = ChainCTCLoop(heavy, model, gait).walk(5)
-    assert not off.fell and off.error.mean() > 2 * exact.error.mean()
-    with pytest.raises(ValueError, match="fully actuated"):
-        ChainCTCLoop(model, model, gait, actuated=(False, True, True, True))
-
-
 def test_an_impossible_gait_reports_ipopt_and_the_violation():
     """A 3 m step for a 1 m compass gait: SolverError naming Ipopt's status and how far
     its last iterate is from feasible, not a gait."""

@@ -32,7 +32,7 @@ class StabilityResult:
         steps_to_shrink_10x: ln 0.1 / ln ρ (inf if ρ >= 1).
         step_period, step_length: of the limit cycle [s, m].
         distance_from_reference: |x* − reference start| (max norm).
-        jacobian: DP at x* (10, 10).
+        jacobian: DP at x* (2n, 2n), n the robot's coordinates.
         newton_iterations, newton_residuals: Newton's history.
         fd_check_relative_error: max |DP − central differences of P| / max |DP| (None if
             not checked); fd_check_absolute_error likewise without the scale, and
@@ -76,7 +76,7 @@ def section_multipliers(DP: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray,
     """The multipliers of DP on the tangent space of {x: normal · δx = 0} and the
     structural one (Rayleigh quotient along the normal)."""
     n = normal / np.linalg.norm(normal)
-    B = null_space(n[None, :])                       # (10, 9), orthonormal
+    B = null_space(n[None, :])                       # (2n, 2n - 1), orthonormal
     mult = np.linalg.eigvals(B.T @ DP @ B)
     return mult[np.argsort(-np.abs(mult))], complex(n @ DP @ n)
 
@@ -97,7 +97,7 @@ def fixed_point(step_map: StepMap, x0: np.ndarray, tol: float = 1e-10, max_iter:
         history.append(float(np.abs(r).max()))
         if history[-1] < tol:
             return x, st, history
-        dx = np.linalg.solve(st.jacobian - np.eye(10), -r)
+        dx = np.linalg.solve(st.jacobian - np.eye(len(x)), -r)
         for _ in range(6):
             try:
                 st_new = step_map(x + dx)
@@ -128,9 +128,10 @@ def analyse(step_map: StepMap, x0: np.ndarray | None = None, tol: float = 1e-10,
     rho = float(np.abs(mult).max())
     fd_rel = fd_abs = scale = None
     if fd_step:
-        J_fd = np.zeros((10, 10))
-        for i in range(10):
-            e = np.zeros(10)
+        m = len(x)
+        J_fd = np.zeros((m, m))
+        for i in range(m):
+            e = np.zeros(m)
             e[i] = fd_step
             J_fd[:, i] = (step_map(x + e, False).x_plus - step_map(x - e, False).x_plus) / (
                 2 * fd_step)

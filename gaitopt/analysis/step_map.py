@@ -43,11 +43,11 @@ class Step:
     """One application of the step map.
 
     Attributes:
-        x_plus: the next post-impact state (q, dq) [rad, rad/s], (10,).
-        x_minus: the pre-impact state at the heel strike, (10,).
+        x_plus: the next post-impact state (q, dq) [rad, rad/s], (2n,).
+        x_minus: the pre-impact state at the heel strike, (2n,).
         period: the step's duration [s].
         length: the swing foot's x at the heel strike [m].
-        jacobian: ∂x_plus/∂x (10, 10), or None.
+        jacobian: ∂x_plus/∂x (2n, 2n), or None.
         guard_residual: |y_swing(x_minus)| after the Newton polish [m].
     """
 
@@ -73,7 +73,9 @@ class StepMap:
         self.cl = cl = closed_loop
         period, touchdown = cl.symbolic["period"], cl.symbolic["touchdown"]
         Tf, model = cl.spec.control_period, cl.model
-        x, z, t_ref, dt = ca.MX.sym("x", 10), ca.MX.sym("z", 5), ca.MX.sym("t_ref"), ca.MX.sym("dt")
+        self.n = n = model.n                  # coordinates: x has 2n rows, z n
+        x, z = ca.MX.sym("x", 2 * n), ca.MX.sym("z", n)
+        t_ref, dt = ca.MX.sym("t_ref"), ca.MX.sym("dt")
         gains = ca.MX.sym("gains", period.size1_in(4))
         xn, zn, _, _, _, ev = period(x, z, t_ref, dt, gains)
         xz, xzn = ca.vertcat(x, z), ca.vertcat(xn, zn)
@@ -84,22 +86,22 @@ class StepMap:
                            [xn, J, ca.densify(ca.jacobian(xn, dt)),
                             ca.densify(ca.jacobian(ev[_FOOT_Y], dt))],
                            ["x", "z", "t_ref", "dt", "gains"], ["x_next", "J", "dxdt", "dydt"])
-        # K periods of T_f with Φ = ∂(x, z)/∂x⁺₀ (15 x 10) carried along
-        acc, Phi = ca.MX.sym("acc", 16), ca.MX.sym("Phi", 15, 10)
-        xn1, zn1, ev1, J1 = flow(acc[:10], acc[10:15], acc[15], Tf, gains)
+        # K periods of T_f with Φ = ∂(x, z)/∂x⁺₀ (3n x 2n) carried along
+        acc, Phi = ca.MX.sym("acc", 3 * n + 1), ca.MX.sym("Phi", 3 * n, 2 * n)
+        xn1, zn1, ev1, J1 = flow(acc[:2 * n], acc[2 * n:3 * n], acc[3 * n], Tf, gains)
         one = ca.Function("step_flow_period", [acc, Phi, gains],
-                          [ca.vertcat(xn1, zn1, acc[15] + Tf), ca.densify(ca.mtimes(J1, Phi)),
-                           ev1])
+                          [ca.vertcat(xn1, zn1, acc[3 * n] + Tf),
+                           ca.densify(ca.mtimes(J1, Phi)), ev1])
         chunk_fn = one.mapaccum("step_flow_chunk", chunk, [0, 1], [0, 1])
-        x0, P0 = ca.MX.sym("x0", 16), ca.MX.sym("P0", 15, 10)
+        x0, P0 = ca.MX.sym("x0", 3 * n + 1), ca.MX.sym("P0", 3 * n, 2 * n)
         A, PH, EV = chunk_fn(x0, P0, gains)
         chunk_sens = ca.Function("step_sens_chunk", [x0, P0, gains], [A, PH, EV],
                                  ["acc", "Phi", "gains"], ["ACC", "PHI", "EV"])
-        xm = ca.MX.sym("x_minus", 10)
+        xm = ca.MX.sym("x_minus", 2 * n)
         x_plus = touchdown(xm, 0.0)[4]
         reset = ca.Function("step_reset", [xm],
                             [x_plus, ca.densify(ca.jacobian(x_plus, xm)),
-                             ca.densify(ca.jacobian(model.swing_foot(xm[:5])[1], xm))],
+                             ca.densify(ca.jacobian(model.swing_foot(xm[:n])[1], xm))],
                             ["x_minus"], ["x_plus", "D_reset", "grad_y"])
         fns = [sens, chunk_sens, reset]
         if codegen.find_compiler() is not None and cl.settings.compile and compile:
@@ -123,8 +125,9 @@ class StepMap:
         before the next heel strike."""
         cl, s = self.cl, self.cl.settings
         Tf, T_ref = cl.spec.control_period, cl.gait.step_period
-        x, z, t_ref = np.asarray(x_plus, float).copy(), np.zeros(5), 0.0
-        Phi = np.vstack([np.eye(10), np.zeros((5, 10))]) if jacobian else None
+        n = self.n
+        x, z, t_ref = np.asarray(x_plus, float).copy(), np.zeros(n), 0.0
+        Phi = np.vstack([np.eye(2 * n), np.zeros((n, 2 * n))]) if jacobian else None
         lifted, n_done = False, 0
         while True:
             X, Z, TR, EV, PHI = self._advance(x, z, t_ref, Phi)
@@ -134,7 +137,7 @@ class StepMap:
                 lifted = lifted or bool((EV[:k, _FOOT_Y] > 0).any())
                 x, z = X[k - 1], Z[k - 1]
                 if jacobian:
-                    Phi = PHI[:, 10 * (k - 1):10 * k]
+                    Phi = PHI[:, 2 * n * (k - 1):2 * n * k]
             t_ref = float(starts[k]) if k < K else float(TR[-1])
             n_done += k
             if k == K:
@@ -147,18 +150,19 @@ class StepMap:
             return self._heel_strike(x, z, t_ref, Phi, n_done * Tf, lifted, jacobian)
 
     def _advance(self, x, z, t_ref, Phi):
-        """One chunk of periods, one row a period: X (K, 10), Z (K, 5), T_ref (K,), events
-        (K, 6) and, with ``Phi``, the sensitivities after each period (15, 10 K)."""
-        gains = self.cl.gains
+        """One chunk of periods, one row a period: X (K, 2n), Z (K, n), T_ref (K,), events
+        (K, 7) and, with ``Phi``, the sensitivities after each period (3n, 2n K)."""
+        gains, n = self.cl.gains, self.n
         if Phi is None:
             X, Z, TR, OUT = self.cl.chunk_call()(x, z, t_ref, gains)
             K = len(TR)
-            return (X.reshape(K, 10), Z.reshape(K, 5), TR, OUT.reshape(K, -1)[:, 15:], None)
+            return (X.reshape(K, 2 * n), Z.reshape(K, n), TR, OUT.reshape(K, -1)[:, 3 * n:],
+                    None)
         ACC, PHI, EV = self._chunk(np.r_[x, z, t_ref], Phi.ravel(order="F"), gains)
         K = self.K
-        ACC = ACC.reshape(K, 16)
-        return (ACC[:, :10], ACC[:, 10:15], ACC[:, 15], EV.reshape(K, -1),
-                PHI.reshape(15, 10 * K, order="F"))
+        ACC = ACC.reshape(K, 3 * n + 1)
+        return (ACC[:, :2 * n], ACC[:, 2 * n:3 * n], ACC[:, 3 * n], EV.reshape(K, -1),
+                PHI.reshape(3 * n, 2 * n * K, order="F"))
 
     def _heel_strike(self, x, z, t_ref, Phi, t0, lifted, jacobian) -> Step:
         cl = self.cl
@@ -166,7 +170,7 @@ class StepMap:
         dt = locate_touchdown(cl.period_call(), x, z, t_ref, Tf, gains)
         for _ in range(8):                       # Newton on the guard, to machine precision
             x_m, J, dxdt, dydt = self._sens(x, z, t_ref, dt, gains)
-            y = float(np.array(cl.model.swing_foot(x_m[:5]))[1, 0])
+            y = float(np.array(cl.model.swing_foot(x_m[:self.n]))[1, 0])
             if abs(y) < 1e-15 or dydt[0] == 0:
                 break
             dt = min(max(dt - y / dydt[0], 0.0), Tf)
@@ -182,10 +186,11 @@ class StepMap:
         x_plus, D_reset, grad_y = self._reset(x_m)
         jac = None
         if jacobian:
-            A = (J.reshape(15, 15, order="F") @ Phi)[:10]                # ∂x(dt*)/∂x⁺₀
+            n = self.n
+            A = (J.reshape(3 * n, 3 * n, order="F") @ Phi)[:2 * n]      # ∂x(dt*)/∂x⁺₀
             g = grad_y.ravel()
             A = A - np.outer(dxdt, g @ A) / float(g @ dxdt)              # event-time correction
-            jac = D_reset.reshape(10, 10, order="F") @ A
-        y = float(np.array(cl.model.swing_foot(x_m[:5]))[1, 0])
+            jac = D_reset.reshape(2 * n, 2 * n, order="F") @ A
+        y = float(np.array(cl.model.swing_foot(x_m[:self.n]))[1, 0])
         return Step(x_plus=x_plus, x_minus=x_m, period=t0 + dt, length=float(foot_x[0]),
                     jacobian=jac, guard_residual=abs(y))

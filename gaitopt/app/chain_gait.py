@@ -82,8 +82,9 @@ def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
             raise exc from None
 
 
-def run_chain_gait(prob: ChainGaitProblem, out: Path, progress=None) -> dict:
-    """Solve (after the continuation slopes), write gait.npz, summary.json and figures."""
+def solve_chain_problem(prob: ChainGaitProblem, progress=None) -> ChainGait:
+    """The problem's gait, solved after its continuation slopes (each from the last);
+    SolverError naming the slope that failed."""
     guess: ChainGait | None = None
     stages = prob.continuation + (prob.slope,)
     for k, slope in enumerate(stages):
@@ -99,6 +100,12 @@ def run_chain_gait(prob: ChainGaitProblem, out: Path, progress=None) -> dict:
             raise SolverError(f"{exc} (at {where}: try a smaller step between slopes)") \
                 from None
         guess = gait
+    return gait
+
+
+def run_chain_gait(prob: ChainGaitProblem, out: Path, progress=None) -> dict:
+    """Solve (after the continuation slopes), write gait.npz, summary.json and figures."""
+    gait = solve_chain_problem(prob, progress)
     model = ChainModel(prob.robot, prob.slope)
     io.write_npz(out / "gait.npz", t=gait.t, theta=gait.theta, dtheta=gait.dtheta,
                  ddtheta=gait.ddtheta, u=gait.u)

@@ -257,6 +257,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     mte = s["mean_tracking_error"]
     over = (f" over the {s['steps_completed']} completed steps (not comparable with the "
             "thesis: the run fell)" if s["fell"] else
+            "" if s["thesis_mean_tracking_error"] is None else
             f" (thesis: {s['thesis_mean_tracking_error']})")
     print(f"  mean tracking error {mte if mte is None else f'{mte:.4f}'} rad{over}, "
           f"energy {s['energy_consumed']:.1f} J, real-time factor {s['realtime_factor']:.0f}; "

@@ -60,6 +60,18 @@ COMMAND_OF_KIND = {"design": "design", "dynamic": "optimize", "hzd": "optimize",
                    "chain_gait": "chain-gait"}
 
 
+def problem_kind(path: Path) -> str | None:
+    """The ``problem.kind`` a problem file declares (None when it names none: a five-link
+    file's default, or a broken file, which the command's own reader then names)."""
+    try:
+        data = read_toml(path, "problem file")
+    except SpecError:
+        return None
+    problem = data.get("problem") if isinstance(data, dict) else None
+    kind = problem.get("kind") if isinstance(problem, dict) else None
+    return kind if isinstance(kind, str) else None
+
+
 def check_kind(data, kind: str, command: str) -> None:
     """SpecError (key problem.kind, the command to use) unless the file's kind is ``kind``."""
     problem = data.get("problem") if isinstance(data, dict) else None

@@ -185,15 +185,18 @@ def _step_window(sim, first: int, last: int):
     return mask
 
 
-def tracking_joint(sim, j: int, title: str = "") -> Figure:
-    """Joint j actual vs desired for steps 1-3 and 7-10 (Figs. 5.14-5.18 a/b)."""
+def tracking_joint(sim, j: int, title: str = "", name: str | None = None) -> Figure:
+    """Coordinate j actual vs desired for steps 1-3 and 7-10 (Figs. 5.14-5.18 a/b);
+    ``name``: the coordinate's name (default the five-link robot's)."""
+    label = name or JOINT_LABELS[j]
+    symbol = f"q{j}" if name is None else name
     fig = Figure(figsize=(10, 3.6))
     for k, (a, b) in enumerate(((1, 3), (7, 10))):
         ax = fig.add_subplot(1, 2, k + 1)
         mask = _step_window(sim, a, b)
         ax.set_xlabel("time [s]")
-        ax.set_ylabel(f"q{j} [rad]")
-        ax.set_title(f"{JOINT_LABELS[j]}, steps {a}-{b}", fontsize=9)
+        ax.set_ylabel(f"{symbol} [rad]")
+        ax.set_title(f"{label}, steps {a}-{b}", fontsize=9)
         ax.grid(alpha=0.3)
         if mask.any():
             ax.plot(sim.t[mask], sim.q[mask, j], "-", color="C0", label="actual")
@@ -201,7 +204,7 @@ def tracking_joint(sim, j: int, title: str = "") -> Figure:
             ax.legend(fontsize=7)
         else:
             ax.text(0.5, 0.5, "not walked", ha="center", va="center", transform=ax.transAxes)
-    fig.suptitle(title or f"Tracking of {JOINT_LABELS[j]}", fontsize=10)
+    fig.suptitle(title or f"Tracking of {label}", fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -216,14 +219,14 @@ def tracking_error(sims: Sequence, labels: Sequence[str], title: str = "") -> Fi
 def torques(sim, title: str = "") -> Figure:
     """Control torques over the run (Figs. 5.20a-5.24a)."""
     fig = Figure(figsize=(10, 6.5))
-    first = None
-    for j in range(5):
-        ax = fig.add_subplot(5, 1, j + 1, sharex=first)   # one time axis, labelled below
+    first, n = None, sim.tau.shape[1]
+    for j in range(n):
+        ax = fig.add_subplot(n, 1, j + 1, sharex=first)   # one time axis, labelled below
         first = first or ax
-        ax.plot(sim.t, sim.tau[:, j], lw=0.8, color=COLORS[j])
+        ax.plot(sim.t, sim.tau[:, j], lw=0.8, color=COLORS[j % len(COLORS)])
         ax.set_ylabel(f"τ{j} [N m]", fontsize=8)
         ax.grid(alpha=0.3)
-        if j < 4:
+        if j < n - 1:
             ax.tick_params(labelbottom=False)
     ax.set_xlabel("time [s]")
     fig.suptitle(title or "Control torques", fontsize=10)
@@ -236,8 +239,9 @@ def torques_one_step(sim, step: int = 5, title: str = "") -> Figure:
     fig = Figure(figsize=(7.5, 4.2))
     ax = fig.add_subplot()
     mask = _step_window(sim, step, step)
-    for j in range(5):
-        ax.plot(sim.t_ref[mask], sim.tau[mask, j], color=COLORS[j], label=f"τ{j}")
+    for j in range(sim.tau.shape[1]):
+        ax.plot(sim.t_ref[mask], sim.tau[mask, j], color=COLORS[j % len(COLORS)],
+                label=f"τ{j}")
     ax.set_xlabel("time since heel strike [s]")
     ax.set_ylabel("torque [N m]")
     ax.grid(alpha=0.3)
@@ -248,11 +252,14 @@ def torques_one_step(sim, step: int = 5, title: str = "") -> Figure:
 
 
 def walk_animation(sim, joint_positions, path, fps: int = 25, label: str = "",
-                   window: float = 3.0) -> None:
+                   window: float = 3.0,
+                   legs: tuple = ([0, 1, 2, 3], [2, 4, 5])) -> None:
     """Animated GIF of the controlled walk (Pillow writer), the stance foot advancing at
     every heel strike (and climbing, on stairs: the treads drawn).  The view follows the
     hip in a ``window`` [m] wide (a long walk on one axis would leave the robot a few
-    pixels tall); every frame shows the time, the step and ``label`` (the controller)."""
+    pixels tall); every frame shows the time, the step and ``label`` (the controller).
+    ``legs``: the indices into ``joint_positions``' points of the stance leg (with the
+    torso) and of the swing leg (default the five-link robot's)."""
     from matplotlib.animation import FuncAnimation, PillowWriter
     fig = Figure(figsize=(7, 3.4))
     ax = fig.add_subplot()
@@ -286,8 +293,8 @@ def walk_animation(sim, joint_positions, path, fps: int = 25, label: str = "",
         P = np.array(joint_positions(sim.q[i]))
         P[0] += offsets[i]
         P[1] += lift[i]
-        stance.set_data(P[0, [0, 1, 2, 3]], P[1, [0, 1, 2, 3]])
-        swing.set_data(P[0, [2, 4, 5]], P[1, [2, 4, 5]])
+        stance.set_data(P[0, legs[0]], P[1, legs[0]])
+        swing.set_data(P[0, legs[1]], P[1, legs[1]])
         hip = float(P[0, 2])
         ax.set_xlim(hip - 0.5 * window, hip + 0.5 * window)
         clock.set_text(f"t = {sim.t[i]:.2f} s, step {step_of[i]} of {steps}")

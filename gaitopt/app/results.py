@@ -175,9 +175,16 @@ THESIS_TRACKING = {"ctc": {"none": 0.0331, "40": 0.0386, "200": 0.049},
                    "smc": {"none": 0.018, "40": 0.0195, "200": 0.037}}
 
 
+def robot_record(model) -> dict:
+    """The robot a run walked, as plain data: the five-link robot's parameters (m, I, l, d,
+    g), or a chain's model-file record."""
+    return model.params.as_dict() if hasattr(model, "params") else model.spec.as_dict()
+
+
 def sim_summary(sim, spec, closed_loop) -> dict:
     m = sim.metrics
-    thesis = THESIS_TRACKING.get(spec.kind, {}).get(sim.uncertainty.name)
+    thesis = (THESIS_TRACKING.get(spec.kind, {}).get(sim.uncertainty.name)
+              if hasattr(closed_loop.model, "params") else None)   # the thesis robot only
     return {
         "controller": spec.name,
         "uncertainty": sim.uncertainty.as_dict(),
@@ -223,7 +230,9 @@ def sim_summary(sim, spec, closed_loop) -> dict:
         "thesis_mean_tracking_error": thesis,
         "reference_ground_contact": reference_ground_contact(
             closed_loop.gait, closed_loop.model, stairs=closed_loop.stairs),
-        "model_params": closed_loop.model.params.as_dict(),
+        "model_params": robot_record(closed_loop.model),
+        "robot": {"name": closed_loop.model.name, "n": closed_loop.model.n,
+                  "coordinates": list(closed_loop.model.coordinate_names)},
         "sample": None if spec.sample is None else spec.sample.as_table(),
         "slope": closed_loop.model.slope,
         "stairs": None if sim.stairs is None else {

@@ -18,6 +18,7 @@ from gaitopt.design.start_energy import design_gait
 from gaitopt.core.errors import SpecError
 from gaitopt.core.gait import Gait
 from gaitopt.model.biped import BipedModel
+from gaitopt.model.robot import Robot
 from gaitopt.app.results import gait_summary, injection_table, sim_summary
 from gaitopt.control.laws import reference_ground_contact
 from gaitopt.app.spec import ProblemSpec
@@ -177,10 +178,14 @@ def run_sweep(spec: ProblemSpec, out: Path, progress=None) -> dict:
 
 
 # ---------------------------------------------------------------- control
-def gait_model(gait: Gait) -> BipedModel:
-    """The true robot of a closed loop: the model the reference gait was made with (its
-    recorded parameters), else the thesis preset."""
+def gait_model(gait: Gait) -> Robot:
+    """The true robot of a closed loop: the model the reference gait was made with (a
+    chain robot's spec, or the five-link robot's recorded parameters), else the thesis
+    preset."""
     from gaitopt.model.params import BipedParams
+    if "chain" in gait.info:
+        from gaitopt.model.chain import ChainModel
+        return ChainModel(gait.info["chain"], float(gait.info.get("slope", 0.0)))
     params = gait.info.get("params")
     return BipedModel(BipedParams.from_mapping(params) if params else None,
                       float(gait.info.get("slope", 0.0)))
@@ -200,6 +205,9 @@ def load_reference_gait(arg: str, progress=None) -> Gait:
     if path.suffix != ".toml":
         raise SpecError("expected a problem file (.toml), a gait.npz or a result folder",
                         source=arg)
+    from gaitopt.app.passive import problem_kind
+    if problem_kind(path) == "chain_gait":
+        return chain_reference_gait(path, progress)
     spec = load_problem(path)
     if spec.kind == "design":
         gait = design_gait(spec, BipedModel(spec.params), progress=progress)
@@ -214,14 +222,40 @@ def load_reference_gait(arg: str, progress=None) -> Gait:
     return res.gait
 
 
+def chain_reference_gait(path: Path, progress=None) -> Gait:
+    """The reference Gait of a ``chain_gait`` problem file: its NLP solved (after its
+    continuation slopes), the robot's motors as the NLP had them."""
+    from dataclasses import replace
+    from gaitopt.app.chain_gait import load_chain_gait_problem, solve_chain_problem
+    from gaitopt.model.chain import ChainModel
+    from gaitopt.nlp.chain_gait import as_reference_gait
+    prob = load_chain_gait_problem(path)
+    gait = solve_chain_problem(prob, progress)
+    robot = replace(prob.robot, actuated=prob.nlp.actuated or prob.robot.actuated)
+    return as_reference_gait(ChainModel(robot, prob.slope), gait, prob.nlp.step_height)
+
+
+def legs_of(model) -> tuple[list[int], list[int]]:
+    """The indices into ``model.joint_positions``' points of the stance leg with the torso
+    and of the swing leg: the five-link robot's, or a chain's (stance foot to hip, the
+    torso's top, hip to swing foot)."""
+    if not hasattr(model, "spec"):
+        return [0, 1, 2, 3], [2, 4, 5]
+    k, top = len(model.spec.leg), 1 if model.spec.torso else 0
+    return list(range(k + 1 + top)), [k] + list(range(k + 1 + top, model.n + 1 + top))
+
+
 def write_sim_results(out: Path, sim, spec, closed_loop, gif: bool = False) -> dict:
     summary = sim_summary(sim, spec, closed_loop)
     io.write_npz(out / "sim.npz", t=sim.t, q=sim.q, dq=sim.dq, tau=sim.tau, q_d=sim.q_d,
                  error=sim.error, t_ref=sim.t_ref, step_start=sim.step_start,
                  step_times=sim.step_times, heel_strike_states=sim.heel_strike_states)
     label = f"{spec.name}, uncertainty {sim.uncertainty.name}"
-    for j in range(5):
-        io.save_figure(plots.tracking_joint(sim, j, f"{label}: q{j}"), out / f"q{j}.png")
+    names = closed_loop.model.coordinate_names
+    five = closed_loop.model.n == 5 and names[0] == "q0"
+    for j in range(closed_loop.model.n):
+        io.save_figure(plots.tracking_joint(sim, j, f"{label}: {names[j]}",
+                                            None if five else names[j]), out / f"q{j}.png")
     io.save_figure(plots.tracking_error([sim], [label]), out / "tracking_error.png")
     io.save_figure(plots.torques(sim, f"Control torques, {label}"), out / "torques.png")
     io.save_figure(plots.torques_one_step(sim, min(5, max(1, sim.steps_completed))),
@@ -229,7 +263,8 @@ def write_sim_results(out: Path, sim, spec, closed_loop, gif: bool = False) -> d
     if gif:
         tmp = out / ".walk.gif.tmp.gif"
         plots.walk_animation(sim, closed_loop.model.joint_positions, tmp,
-                             label=f"{spec.name}, uncertainty {sim.uncertainty.name}")
+                             label=f"{spec.name}, uncertainty {sim.uncertainty.name}",
+                             legs=legs_of(closed_loop.model))
         import os
         os.replace(tmp, out / "walk.gif")
     io.write_json(out / "summary.json", summary)
@@ -237,7 +272,7 @@ def write_sim_results(out: Path, sim, spec, closed_loop, gif: bool = False) -> d
 
 
 def run_simulation(spec, gait: Gait, uncertainty, out: Path, steps: int | None = None,
-                   settings=None, gif: bool = False, model: BipedModel | None = None,
+                   settings=None, gif: bool = False, model: Robot | None = None,
                    before_walk=None):
     """Walk ``spec`` on ``gait`` and write the results into ``out``; ``before_walk()`` is
     called once the closed loop is built (every input checked), before it walks."""
@@ -327,7 +362,7 @@ def stability_summary(res, spec, closed_loop) -> dict:
 
 
 def run_stability(spec, gait: Gait, uncertainty, out: Path | None, settings=None,
-                  model: BipedModel | None = None, fd_step: float | None = 1e-5,
+                  model: Robot | None = None, fd_step: float | None = 1e-5,
                   compile: bool = True, before_walk=None) -> tuple[object, dict]:
     """Fixed point, multipliers, the finite-difference check and (with ``out``) the result
     folder: summary.json, stability.npz, multipliers.png, convergence.png.  SolverError

@@ -27,8 +27,8 @@ from gaitopt.control.events import (Contact, classify_contact, contact_loss,
                                     locate_contact_loss, locate_touchdown)
 from gaitopt.control.laws import gain_vector, parametric_law, reference_function
 from gaitopt.control.metrics import metrics
-from gaitopt.control.period import (EVENT_NAMES, OUT_ROWS, build_chunk, build_period,
-                                    build_push, build_touchdown)
+from gaitopt.control.period import (EVENT_NAMES, build_chunk, build_period, build_push,
+                                    build_touchdown, out_rows)
 from gaitopt.control.smc_design import (check_sampling, design_smc, sampling_margin,
                                         uncertainty_corners)
 from gaitopt.control.settings import SimulationSettings
@@ -37,11 +37,12 @@ from gaitopt.control.stance import StanceContactLog
 from gaitopt.control.trace import Trace
 from gaitopt.control.stairs import Stairs
 from gaitopt.core import codegen
+from gaitopt.core.errors import SpecError
 from gaitopt.core.gait import Gait
 from gaitopt.model.biped import BipedModel, parameter_vector
+from gaitopt.model.robot import Robot
 
 log = logging.getLogger(__name__)
-_TAU, _ERR, _QD, _EV = (OUT_ROWS[k] for k in ("tau", "e", "q_d", "events"))
 _FOOT_Y = EVENT_NAMES.index("foot_y")
 
 
@@ -51,10 +52,11 @@ class SimResult:
 
     Attributes:
         t: sample times [s] (start of every control period, plus each touchdown), (n,).
-        q, dq, tau, q_d: (n, 5); error: Σ|e_j| of eq. (5.1) [rad], (n,).
+        q, dq, tau, q_d: (samples, n) for a robot of n coordinates (the five-link robot:
+            5); error: Σ|e_j| of eq. (5.1) [rad], (samples,).
         t_ref: the reference's clock at each sample [s].
         step_start: sample index where each step starts; step_times: heel-strike times.
-        heel_strike_states: pre-impact (q, dq) of every heel strike, (k, 10).
+        heel_strike_states: pre-impact (q, dq) of every heel strike, (k, 2n).
         heel_strikes: every accepted heel strike (:class:`~gaitopt.control.events.Contact`).
         contact: the touchdown that ended the run as a scuff, if it did.
         steps_completed, fell, fall_reason: outcome.
@@ -92,8 +94,31 @@ class SimResult:
     stance_positions: np.ndarray = field(default_factory=lambda: np.zeros(1))
 
 
+def check_actuation(robot: Robot, spec: ControllerSpec) -> None:
+    """Refuse a controller the robot's motors cannot realise: computed torque and sliding
+    mode command every coordinate (the stance ankle included), ``hzd_io`` is the five-link
+    robot's (its virtual constraints)."""
+    if spec.kind == "hzd_io":
+        if not isinstance(robot, BipedModel):
+            raise SpecError(f"hzd_io is built for the five-link robot; {robot.name} walks "
+                            "under ctc or smc", source=spec.source, key="controller.kind")
+        return
+    if not all(robot.actuated):
+        idle = [j for j, on in zip(robot.joint_names, robot.actuated) if not on]
+        raise SpecError(f"{spec.kind} commands every coordinate, but {robot.name} has no "
+                        f"motor at {', '.join(idle)}: solve its gait with every joint "
+                        "actuated (nlp.actuated = all true) or give the model file "
+                        "actuated = all true", source=spec.source, key="controller.kind")
+
+
 class ClosedLoop:
     """Controller + plant for one (controller, reference gait, uncertainty); build once.
+
+    ``true_model`` is any :class:`~gaitopt.model.robot.Robot` (the thesis's five-link robot
+    or a chain from a model file); computed torque and sliding mode need every coordinate
+    actuated, ``hzd_io`` the five-link robot; robustness studies (``study=True``) take the
+    five-link robot's estimates.  ``estimated`` replaces the controller's model (by default
+    the true robot with the uncertainty's errors).
 
     The controller's gains enter the compiled loop as an input, so :meth:`run` can walk
     the same closed loop with other λ, α, η (``gains``) without recompiling.  Raises
@@ -101,18 +126,23 @@ class ClosedLoop:
     T_f α η_i λ_max(D̂⁻¹) < 2 and the controller file does not allow it.
     """
 
-    def __init__(self, true_model: BipedModel, spec: ControllerSpec, gait: Gait,
+    def __init__(self, true_model: Robot, spec: ControllerSpec, gait: Gait,
                  uncertainty: Uncertainty | None = None,
                  settings: SimulationSettings | None = None, study: bool = False,
-                 stairs: Stairs | None = None):
+                 stairs: Stairs | None = None, estimated: Robot | None = None):
         # the stairs walked: given, or those the gait was designed for (its step_height)
         self.stairs = stairs if stairs is not None else Stairs.for_gait(gait)
         self.model, self.spec, self.gait = true_model, spec, gait
         self.uncertainty = uncertainty or spec.uncertainty
         self.settings = s = settings or SimulationSettings()
         u = self.uncertainty
-        self.estimated = BipedModel(true_model.params.scaled(u.e_m, u.e_I, u.e_l, u.e_d),
-                                    true_model.slope)
+        self.n = n = true_model.n
+        check_actuation(true_model, spec)
+        # the controller's model: given (a robot that differs from the true one in any
+        # part), else the true robot with the uncertainty's errors (thesis §4.3)
+        self.estimated = (estimated if estimated is not None
+                          else true_model.scaled(u.e_m, u.e_I, u.e_l, u.e_d))
+        self.rows = out_rows(n)
         corners = uncertainty_corners(true_model, u) if spec.kind == "smc" else []
         self.smc_design = design_smc(spec, true_model, self.estimated, gait, u, corners)
         if self.smc_design is not None and self.smc_design.alpha != spec.alpha:
@@ -121,9 +151,10 @@ class ClosedLoop:
         self.sampling_margin = None if self.eta is None else sampling_margin(
             spec, self.estimated, gait, self.eta, corners)
         check_sampling(spec, self.sampling_margin)
-        self.gains = gain_vector(spec, self.eta)
+        self.gains = gain_vector(spec, self.eta, n)
         self.study = study
-        self.estimate = parameter_vector(self.estimated.params)
+        self.estimate = (parameter_vector(self.estimated.params)
+                         if isinstance(self.estimated, BipedModel) else np.zeros(0))
         self.law = parametric_law(spec.kind, self.estimated, spec.torque_limit,
                                   runtime_model=study, hzd=gait.info.get("hzd"))
         self.reference = reference_function(gait)
@@ -163,7 +194,7 @@ class ClosedLoop:
         False`` calls the generated C once per control period (the same arithmetic).
 
         A study loop (``study=True``) also takes ``estimate`` (the estimated model's 20
-        link parameters, default the controller's own), ``noise`` (one row of 10 per
+        link parameters, default the controller's own), ``noise`` (one row of 2n per
         control period, added to what the controller measures; rows past the end count as
         zero) and ``push``."""
         s, Tf, T_ref = self.settings, self.spec.control_period, self.gait.step_period
@@ -175,7 +206,8 @@ class ClosedLoop:
             self._set_study_inputs(steps, estimate, noise)
         j = 0                                            # control periods so far (noise row)
         q0, dq0, _ = self.gait.sample(0.0)
-        x, z, t_ref, t = np.r_[q0, dq0], np.zeros(5), 0.0, 0.0
+        x, z, t_ref, t = np.r_[q0, dq0], np.zeros(self.n), 0.0, 0.0
+        TAU, ERR, QD, EV = (self.rows[k] for k in ("tau", "e", "q_d", "events"))
         trace, step_start, strikes, reason, contact = Trace(), [0], [], "", None
         lifted, forces = False, StanceContactLog(s)
         stance_x = [0.0]                                 # along the ground (stairs)
@@ -184,7 +216,7 @@ class ClosedLoop:
             ground = self._ground(stance_x[-1])
             x, push, cut = self._pending_push(x, push, len(strikes) + 1, t_ref, forces)
             X, Z, TR, OUT = self._advance(x, z, t_ref, gains, chunked, j)  # a row a period
-            n, ev = len(TR), OUT[:, _EV]
+            n, ev = len(TR), OUT[:, EV]
             k, starts, late, fall = first_stop(t_ref, X, TR, ev, T_ref, s, ground)
             quiet = k == n                              # nothing happened in this chunk
             if cut is not None and cut <= k:
@@ -195,8 +227,8 @@ class ClosedLoop:
             np.add.accumulate(ts, out=ts)
             if k:
                 x_start = np.vstack([x[None, :], X[:k - 1]])
-                trace.add(ts[:k], x_start, OUT[:k, _TAU], OUT[:k, _QD],
-                          np.abs(OUT[:k, _ERR]).sum(axis=1), starts[:k])
+                trace.add(ts[:k], x_start, OUT[:k, TAU], OUT[:k, QD],
+                          np.abs(OUT[:k, ERR]).sum(axis=1), starts[:k])
                 forces.add(ts[:k], ev[:k])
                 lifted = lifted or bool((ev[:k, _FOOT_Y] > 0).any())
             if quiet:
@@ -210,7 +242,7 @@ class ClosedLoop:
                           f"({2 * T_ref:.3f} s) in step {len(strikes) + 1}")
                 break
             o = OUT[k]
-            trace.add(t, x, o[_TAU], o[_QD], np.abs(o[_ERR]).sum(), t_ref)
+            trace.add(t, x, o[TAU], o[QD], np.abs(o[ERR]).sum(), t_ref)
             if fall[k]:
                 reason = self._fall(x, z, t, t_ref, X[k], ev[k], gains, j, len(strikes) + 1,
                                     forces)
@@ -227,7 +259,7 @@ class ClosedLoop:
                 break
             strikes.append(contact)
             stance_x.append(stance_x[-1] + contact.foot_x)
-            x, z, t_ref, t = contact.x_plus, np.zeros(5), 0.0, contact.t
+            x, z, t_ref, t = contact.x_plus, np.zeros(self.n), 0.0, contact.t
             lifted, contact = False, None
             step_start.append(trace.n)
         wall = time.perf_counter() - wall0
@@ -277,7 +309,7 @@ class ClosedLoop:
         """A study run's estimate and its noise rows (zero past the given ones)."""
         est = self.estimate if estimate is None else np.asarray(estimate, float)
         rows = self.max_periods(steps) + self.settings.chunk
-        NOISE = np.zeros((rows, 10))
+        NOISE = np.zeros((rows, 2 * self.n))
         if noise is not None:
             noise = np.asarray(noise, float)
             NOISE[:min(rows, len(noise))] = noise[:rows]
@@ -326,13 +358,13 @@ class ClosedLoop:
         return (est, block[0]) if periods == 1 else (est, block.ravel())
 
     def _advance(self, x, z, t_ref, gains, chunked: bool, j: int = 0):
-        """K periods from (x, z, t_ref), one row a period: the states after each, (K, 10),
-        (K, 5), (K,), and the per-period outputs (K, 21) (tau, e, q_d, events).  ``j``
+        """K periods from (x, z, t_ref), one row a period: the states after each, (K, 2n),
+        (K, n), (K,), and the per-period outputs (K, 3n + 7) (tau, e, q_d, events).  ``j``
         counts the periods so far (the row of the study's noise)."""
         if chunked:
             K = self.settings.chunk
             X, Z, TR, OUT = self._chunk(x, z, t_ref, gains, *self._extras(j, K))
-            return X.reshape(K, 10), Z.reshape(K, 5), TR, OUT.reshape(K, -1)
+            return X.reshape(K, 2 * self.n), Z.reshape(K, self.n), TR, OUT.reshape(K, -1)
         xn, zn, tau, e, qd, ev = self._period(x, z, t_ref, self.spec.control_period, gains,
                                               *self._extras(j))
         return (xn[None, :], zn[None, :], np.array([t_ref + self.spec.control_period]),
@@ -356,7 +388,8 @@ class ClosedLoop:
         forces.add(np.array([t]), ev[None, :])
         foot_x, foot_vy, F, v_old, x_plus, q_d = self._touch(
             x_hs, min(t_ref + dt, self.gait.step_period))
-        trace.add(t + dt, x_hs, out[_TAU], q_d, np.abs(x_hs[:5] - q_d).sum(), t_ref + dt)
+        trace.add(t + dt, x_hs, out[self.rows["tau"]], q_d,
+                  np.abs(x_hs[:self.n] - q_d).sum(), t_ref + dt)
         c = classify_contact(t + dt, x_hs, lifted, self.gait.step_length, self.settings,
                              float(foot_x[0]), float(foot_vy[0]), F, float(v_old[0]),
                              gap=ground_gap(ev, ground) if ground is not None else 0.0)
@@ -365,11 +398,12 @@ class ClosedLoop:
     def _result(self, trace: Trace, step_start, strikes, reason: str, contact,
                 forces: StanceContactLog, wall: float, stance_x: np.ndarray) -> SimResult:
         s = self.settings
-        t, X, tau, q_d, err, t_ref = trace.arrays()
+        n = self.n
+        t, X, tau, q_d, err, t_ref = trace.arrays(n)
         res = SimResult(
-            t=t, q=X[:, :5], dq=X[:, 5:], tau=tau, q_d=q_d, error=err, t_ref=t_ref,
+            t=t, q=X[:, :n], dq=X[:, n:], tau=tau, q_d=q_d, error=err, t_ref=t_ref,
             step_start=np.array(step_start), step_times=np.array([c.t for c in strikes]),
-            heel_strike_states=np.array([c.x_minus for c in strikes]).reshape(-1, 10),
+            heel_strike_states=np.array([c.x_minus for c in strikes]).reshape(-1, 2 * n),
             steps_completed=len(strikes), fell=bool(reason), fall_reason=reason,
             controller=self.spec.name, uncertainty=self.uncertainty, eta=self.eta,
             wall_time_s=wall, compiled=self.compiled, heel_strikes=tuple(strikes),

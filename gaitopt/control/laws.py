@@ -28,20 +28,32 @@ from gaitopt.core.gait import Gait
 from gaitopt.core.errors import SpecError
 from gaitopt.hzd.virtual_constraints import virtual_constraints
 from gaitopt.model.biped import BipedModel, dynamics_terms_function
+from gaitopt.model.robot import Robot
 
 # ------------------------------------------------------------------ laws
-#: The runtime gains every compiled law takes: λ, α, η_0..η_4 (CTC reads λ only).
-GAIN_NAMES = ("lambda", "alpha", "eta_0", "eta_1", "eta_2", "eta_3", "eta_4")
 
 
-def gain_vector(spec: ControllerSpec, eta: np.ndarray | None = None) -> np.ndarray:
+def gain_names(n: int) -> tuple[str, ...]:
+    """The runtime gains every compiled law of a robot with ``n`` coordinates takes: λ, α,
+    η_0..η_{n-1} (CTC reads λ only)."""
+    return ("lambda", "alpha") + tuple(f"eta_{i}" for i in range(n))
+
+
+#: The five-link robot's gains: λ, α, η_0..η_4.
+GAIN_NAMES = gain_names(5)
+
+
+def gain_vector(spec: ControllerSpec, eta: np.ndarray | None = None, n: int = 5
+                ) -> np.ndarray:
     """The ``gains`` input of :func:`parametric_law` for a controller and its η [N m]
-    (by default the file's η when it gives numbers; ``hzd_io``: K_P, K_D, ε, then zeros)."""
+    (by default the file's η when it gives numbers; ``hzd_io``: K_P, K_D, ε, then zeros)
+    on a robot of ``n`` coordinates.  Raises SpecError when the file gives η for another
+    number of joints."""
     if spec.kind == "hzd_io":
-        return np.r_[spec.kp, spec.kd, spec.epsilon, np.zeros(4)]
+        return np.r_[spec.kp, spec.kd, spec.epsilon, np.zeros(n - 1)]
     if eta is None:          # the file's numbers; none (auto, or CTC): zeros
-        given = spec.eta if isinstance(spec.eta, (tuple, list)) else None
-        eta = np.zeros(5) if given is None else np.broadcast_to(np.asarray(given, float), (5,))
+        given = spec.eta_vector(n)
+        eta = np.zeros(n) if given is None else given
     return np.r_[spec.lam, spec.alpha, np.asarray(eta, float)]
 
 
@@ -53,7 +65,7 @@ HZD_NOT_IN_STUDIES = ("an hzd_io controller does not run in robustness studies (
                       "study ctc or smc controllers")
 
 
-def parametric_law(kind: str, estimated: BipedModel, torque_limit: float = float("inf"),
+def parametric_law(kind: str, estimated: Robot, torque_limit: float = float("inf"),
                    runtime_model: bool = False, hzd: dict | None = None) -> ca.Function:
     """The control law on the estimated model with its gains as an input (so that one
     compiled closed loop serves every λ, α and η):
@@ -70,11 +82,20 @@ def parametric_law(kind: str, estimated: BipedModel, torque_limit: float = float
 
     With ``runtime_model`` the estimated model's 20 link parameters are a last input
     ``model`` as well (:func:`gaitopt.model.biped.parameter_vector` order; g stays the
-    estimated model's): one compiled law then serves every estimate of a robustness study.
+    estimated model's): one compiled law then serves every estimate of a robustness study
+    (the five-link robot's).
+
+    Any robot of n coordinates (``estimated.n``) takes CTC and SMC: q, dq, z, the
+    reference and tau have n rows, the gains 2 + n.
     """
-    q, dq, z = ca.SX.sym("q", 5), ca.SX.sym("dq", 5), ca.SX.sym("z", 5)
-    qd, dqd, ddqd = ca.SX.sym("q_d", 5), ca.SX.sym("dq_d", 5), ca.SX.sym("ddq_d", 5)
-    gains = ca.SX.sym("gains", len(GAIN_NAMES))
+    n = estimated.n
+    q, dq, z = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("z", n)
+    qd, dqd, ddqd = ca.SX.sym("q_d", n), ca.SX.sym("dq_d", n), ca.SX.sym("ddq_d", n)
+    gains = ca.SX.sym("gains", len(gain_names(n)))
+    if runtime_model and not isinstance(estimated, BipedModel):
+        raise SpecError(f"robustness studies take the five-link robot's estimates only; "
+                        f"{estimated.name} walks under simulate and stability",
+                        key="robot.file")
     if kind == "hzd_io":
         if runtime_model:
             raise SpecError(HZD_NOT_IN_STUDIES, key="controller.kind")
@@ -112,7 +133,7 @@ def parametric_law(kind: str, estimated: BipedModel, torque_limit: float = float
                        ["tau", "dz", "r"])
 
 
-def control_law(spec: ControllerSpec, estimated: BipedModel, eta: np.ndarray | None = None
+def control_law(spec: ControllerSpec, estimated: Robot, eta: np.ndarray | None = None
                 ) -> ca.Function:
     """The control law with the controller's gains fixed, as a Function of the reference
     (a robot supplies its own):
@@ -122,7 +143,7 @@ def control_law(spec: ControllerSpec, estimated: BipedModel, eta: np.ndarray | N
     """
     law = parametric_law(spec.kind, estimated, spec.torque_limit)
     ins = [ca.SX.sym(law.name_in(i), law.size_in(i)) for i in range(law.n_in() - 1)]
-    outs = law(*ins, ca.DM(gain_vector(spec, eta)))
+    outs = law(*ins, ca.DM(gain_vector(spec, eta, estimated.n)))
     outs = outs if isinstance(outs, (list, tuple)) else [outs]
     return ca.Function(spec.kind, ins, list(outs), law.name_in()[:-1], law.name_out())
 
@@ -150,7 +171,7 @@ def reference_function(gait: Gait) -> ca.Function:
     return ca.Function("reference", [t], outs, ["t"], ["q_d", "dq_d", "ddq_d"])
 
 
-def reference_ground_contact(gait: Gait, model: BipedModel, end_fraction: float = 0.02,
+def reference_ground_contact(gait: Gait, model: Robot, end_fraction: float = 0.02,
                              stairs=None) -> dict | None:
     """Where the reference's swing foot comes back to the ground before the step's end
     (after it has lifted, and before the last ``end_fraction`` of the step), on the finest
@@ -174,7 +195,7 @@ def reference_ground_contact(gait: Gait, model: BipedModel, end_fraction: float 
     return {"t": float(t[i] - t[0]), "height": float(y[i])}
 
 
-def reference_stance_contact(gait: Gait, model: BipedModel) -> dict:
+def reference_stance_contact(gait: Gait, model: Robot) -> dict:
     """What the reference motion itself asks of the stance foot (the ground reaction of
     ``model`` along the gait, on the finest grid it carries): the least normal force [N]
     and the largest |F_t| / F_n (over the instants with F_n > 0), each with its time [s].

@@ -49,7 +49,7 @@ import numpy as np
 from gaitopt.control.spec import ControllerSpec, Uncertainty
 from gaitopt.core.errors import SpecError
 from gaitopt.core.gait import Gait
-from gaitopt.model.biped import BipedModel
+from gaitopt.model.robot import Robot
 
 #: Reference samples at which the bound and the sampling margin are evaluated.
 EVAL_POINTS = 120
@@ -61,38 +61,51 @@ def _reference_samples(gait: Gait) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return gait.q[idx], gait.dq[idx], gait.ddq[idx]
 
 
-def uncertainty_corners(true_model: BipedModel, uncertainty: Uncertainty) -> list[BipedModel]:
+def uncertainty_corners(true_model: Robot, uncertainty: Uncertainty) -> list[Robot]:
     """The 16 corner robots of the uncertainty set: the estimate
     p(1 + e) over-states each group by (1 + e)/(1 + ε) − 1, ε ∈ {0, e} per group.  Built
     once per (parameters, errors) in a process: closed loops of the same case share them."""
     e = (uncertainty.e_m, uncertainty.e_I, uncertainty.e_l, uncertainty.e_d)
     if not any(e):
         return [true_model]
-    return list(_corners(true_model.params, e, true_model.slope))
+    return list(_corners(_Keyed(true_model), e))
+
+
+class _Keyed:
+    """A robot compared and hashed by its ``key`` (its dynamics), for the corners' cache."""
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+
+    def __hash__(self) -> int:
+        return hash(self.robot.key)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, _Keyed) and self.robot.key == other.robot.key
 
 
 @functools.lru_cache(maxsize=16)
-def _corners(params, e: tuple, slope: float = 0.0) -> tuple[BipedModel, ...]:
+def _corners(robot: _Keyed, e: tuple) -> tuple[Robot, ...]:
     e = np.array(e)
-    return tuple(BipedModel(params.scaled(*((1 + e) / (1 + e * np.array(pick)) - 1)), slope)
+    return tuple(robot.robot.scaled(*((1 + e) / (1 + e * np.array(pick)) - 1))
                  for pick in itertools.product((0, 1), repeat=4))
 
 
-def model_error_bound(spec: ControllerSpec, corners: list[BipedModel], estimated: BipedModel,
+def model_error_bound(spec: ControllerSpec, corners: list[Robot], estimated: Robot,
                       gait: Gait) -> np.ndarray:
     """max |Δ_i − T̂_i| over the uncertainty set and the tube [N m], per joint."""
     q_d, dq_d, ddq_d = _reference_samples(gait)
-    n, S = len(q_d), spec.eta_tube_samples
+    n, S, dof = len(q_d), spec.eta_tube_samples, estimated.n
     rng = np.random.default_rng(20261215)
-    dq_off = rng.uniform(-1, 1, (n, S, 5)) * spec.eta_tube_q
-    ddq_off = rng.uniform(-1, 1, (n, S, 5)) * spec.eta_tube_dq
+    dq_off = rng.uniform(-1, 1, (n, S, dof)) * spec.eta_tube_q
+    ddq_off = rng.uniform(-1, 1, (n, S, dof)) * spec.eta_tube_dq
     dq_off[:, 0], ddq_off[:, 0] = 0.0, 0.0              # the reference itself
     lam = spec.lam
-    Q = (q_d[:, None, :] + dq_off).reshape(-1, 5).T
-    DQ = (dq_d[:, None, :] + ddq_off).reshape(-1, 5).T
-    VDOT = (ddq_d[:, None, :] - 2 * lam * ddq_off - lam ** 2 * dq_off).reshape(-1, 5).T
+    Q = (q_d[:, None, :] + dq_off).reshape(-1, dof).T
+    DQ = (dq_d[:, None, :] + ddq_off).reshape(-1, dof).T
+    VDOT = (ddq_d[:, None, :] - 2 * lam * ddq_off - lam ** 2 * dq_off).reshape(-1, dof).T
     tau_hat = np.array(estimated.inverse_dynamics(Q, DQ, VDOT))
-    worst = np.zeros(5)
+    worst = np.zeros(dof)
     for robot in corners:
         delta = np.array(robot.inverse_dynamics(Q, DQ, VDOT)) - tau_hat
         worst = np.maximum(worst, np.abs(delta).max(axis=1))
@@ -141,9 +154,9 @@ def boundary_layer(mu: np.ndarray, alpha: float) -> np.ndarray:
     return np.where(mu < 1, beta, np.inf)
 
 
-def design_smc(spec: ControllerSpec, true_model: BipedModel, estimated: BipedModel,
+def design_smc(spec: ControllerSpec, true_model: Robot, estimated: Robot,
                gait: Gait, uncertainty: Uncertainty | None = None,
-               corners: list[BipedModel] | None = None) -> SMCDesign | None:
+               corners: list[Robot] | None = None) -> SMCDesign | None:
     """η of a sliding-mode controller: the file's numbers, or for ``"auto"`` the bound
     design, capped at 90 % of the sampling limit of every robot in the uncertainty set
     (``corners``, default :func:`uncertainty_corners`); None for computed torque."""
@@ -151,7 +164,7 @@ def design_smc(spec: ControllerSpec, true_model: BipedModel, estimated: BipedMod
         return None
     tube = (spec.eta_tube_q, spec.eta_tube_dq)
     if not isinstance(spec.eta, str):
-        return SMCDesign(np.asarray(spec.eta, float), None, None, False, None, None, tube,
+        return SMCDesign(spec.eta_vector(estimated.n), None, None, False, None, None, tube,
                          spec.alpha)
     corners = corners or uncertainty_corners(true_model, uncertainty or spec.uncertainty)
     bound = model_error_bound(spec, corners, estimated, gait)
@@ -167,21 +180,21 @@ def design_smc(spec: ControllerSpec, true_model: BipedModel, estimated: BipedMod
                      boundary_layer(mu, alpha), tube, alpha)
 
 
-def resolve_eta(spec: ControllerSpec, true_model: BipedModel, estimated: BipedModel,
+def resolve_eta(spec: ControllerSpec, true_model: Robot, estimated: Robot,
                 gait: Gait, uncertainty: Uncertainty | None = None) -> np.ndarray | None:
     """η [N m] per joint (see :func:`design_smc`); None for computed torque."""
     design = design_smc(spec, true_model, estimated, gait, uncertainty)
     return None if design is None else design.eta
 
 
-def _lambda_max_inv(model: BipedModel, gait: Gait) -> float:
+def _lambda_max_inv(model: Robot, gait: Gait) -> float:
     """max over the reference of λ_max(D⁻¹(q))."""
     q_d, _, _ = _reference_samples(gait)
     return max(1.0 / float(np.linalg.eigvalsh(np.array(model.mass_matrix(q)))[0]) for q in q_d)
 
 
-def sampling_margin(spec: ControllerSpec, estimated: BipedModel, gait: Gait,
-                    eta: np.ndarray, plants: list[BipedModel] | None = None
+def sampling_margin(spec: ControllerSpec, estimated: Robot, gait: Gait,
+                    eta: np.ndarray, plants: list[Robot] | None = None
                     ) -> dict[str, float]:
     """``margin`` = max_{t, i} T_f α η_i λ_max(D̂⁻¹(q_d(t))) and ``spectral_radius`` =
     max over t and the ``plants`` (default: the estimate) of λ_max(T_f α D⁻¹ diag(η));

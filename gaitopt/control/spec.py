@@ -192,6 +192,21 @@ class ControllerSpec:
     epsilon: float = 0.1
     source: str = ""
 
+    def eta_vector(self, n: int) -> np.ndarray | None:
+        """The file's switching gains for a robot of ``n`` coordinates [N m] (one number
+        applies to every joint), or None when η is ``"auto"``.  Raises SpecError when the
+        file gives another number of different gains."""
+        if isinstance(self.eta, str):
+            return None
+        given = np.asarray(self.eta, float).ravel()
+        if len(given) == n:
+            return given
+        if len(set(given.tolist())) == 1:
+            return np.full(n, given[0])
+        raise SpecError(f"{len(given)} switching gains for a robot of {n} coordinates: give "
+                        f"{n} numbers, one number, or \"auto\"", source=self.source,
+                        key="controller.eta")
+
     @property
     def K_P(self) -> float:
         return self.lam ** 2

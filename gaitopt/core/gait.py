@@ -167,7 +167,8 @@ class Gait:
         out = []
         for arr in (self.q, self.dq, self.ddq):
             a = arr[idx]
-            out.append(np.stack([np.interp(t, tt, a[:, j]) for j in range(5)], axis=-1))
+            out.append(np.stack([np.interp(t, tt, a[:, j]) for j in range(a.shape[1])],
+                                axis=-1))
         return out[0], out[1], out[2]
 
     def unique_grid(self) -> tuple[np.ndarray, np.ndarray]:

@@ -170,6 +170,10 @@ class BipedModel:
                               if self.slope else com_a + ca.vertcat(0, p.g))
         self.stance_force = ca.Function("stance_force", [q, dq, ddq], [grf],
                                         ["q", "dq", "ddq"], ["F"])
+        self.hip = ca.Function("hip", [q], [geo.points[2]], ["q"], ["p"])
+        # the torso's absolute angle θ3 = q0 - q1 - q2 from the slope's normal (eq. 2.15)
+        self.torso_angle = ca.Function("torso_angle", [q], [q[0] - q[1] - q[2]], ["q"],
+                                       ["angle"])
 
         # ---- impact and support exchange (eqs. 2.28-2.47)
         for name, fn in build_impact_functions(p, self.M, self.R).items():
@@ -187,6 +191,25 @@ class BipedModel:
                             "swing knee")
         self.actuated = (True,) * 5
         self.input_matrix = np.eye(5)
+
+    def scaled(self, e_m: float = 0.0, e_I: float = 0.0, e_l: float = 0.0,
+               e_d: float = 0.0) -> "BipedModel":
+        """The estimated robot of thesis §4.3: every link's m(1+e_m), I(1+e_I), l(1+e_l),
+        d(1+e_d), on the same slope."""
+        return BipedModel(self.params.scaled(e_m, e_I, e_l, e_d), self.slope)
+
+    @property
+    def key(self) -> tuple:
+        """What identifies this robot's dynamics (for caches of estimates)."""
+        return ("five-link", self.params, self.slope)
+
+    @property
+    def leg_length(self) -> float:
+        return self.params.leg_length
+
+    @property
+    def total_mass(self) -> float:
+        return self.params.total_mass
 
     # -------------------------------------------------------------- numerics
     def functions(self) -> dict[str, ca.Function]:

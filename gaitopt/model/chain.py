@@ -250,6 +250,32 @@ class ChainModel:
         self.joint_points = ca.Function(
             "chain_joint_points", [th], [ca.substitute(ca.horzcat(*pts), base, ca.DM.zeros(2))],
             ["theta"], ["P"])
+        # the whole robot's centre of mass and the stance foot's ground reaction (Newton
+        # for the body: F = m (a_com - g), gravity g (sin γ, -cos γ) in the slope's frame)
+        ddth = ca.SX.sym("ddtheta", n)
+        total = sum(masses)
+        com = sum(m * ca.substitute(c, base, ca.DM.zeros(2)) for c, m in zip(coms, masses))
+        com = com / total
+        com_a = ca.jtimes(ca.jtimes(com, th, dth), th, dth) + ca.jtimes(
+            ca.jtimes(com, th, dth), dth, ddth)
+        grav = spec.g * ca.vertcat(np.sin(self.slope), -np.cos(self.slope))
+        self.com = ca.Function("chain_com", [th], [com], ["theta"], ["c"])
+        self.stance_force = ca.Function("chain_stance_force", [th, dth, ddth],
+                                        [total * (com_a - grav)],
+                                        ["theta", "dtheta", "ddtheta"], ["F"])
+        self.inverse_dynamics = ca.Function("chain_inverse_dynamics", [th, dth, ddth],
+                                            [ca.mtimes(D, ddth) + h + G],
+                                            ["theta", "dtheta", "ddtheta"], ["tau"])
+        k = len(spec.leg)
+        # the torso's angle from the slope's normal (0 for a robot without one) and the
+        # point a push acts on: the torso's COM, else the hip
+        self.torso_angle = ca.Function("chain_torso_angle", [th],
+                                       [th[k] if spec.torso else ca.SX(0)], ["theta"],
+                                       ["angle"])
+        self.torso_com = ca.Function(
+            "chain_torso_com", [th],
+            [ca.substitute(coms[k] if spec.torso else pts[k], base, ca.DM.zeros(2))],
+            ["theta"], ["c"])
         # angular momentum about a point (single support): Σ r × m v + I ω
         point = ca.SX.sym("point", 2)
         L = 0
@@ -270,12 +296,13 @@ class ChainModel:
         Ja = ca.substitute(ca.jacobian(pts[-1], xa), base, ca.DM.zeros(2))
         kkt = ca.blockcat([[Da, -Ja.T], [Ja, ca.SX.zeros(2, 2)]])
         rhs = ca.vertcat(ca.mtimes(Da, ca.vertcat(dth, 0, 0)), ca.SX.zeros(2))
-        # the KKT system is solved numerically (LU with partial pivoting, differentiable):
-        # a symbolic solve loses digits when parts are nearly massless (the simplest walker)
+        # the KKT system is solved numerically (Householder QR: differentiable, and it
+        # generates C for the closed loop): a symbolic solve loses digits when parts are
+        # nearly massless (the simplest walker)
         kkt_f = self.impact_kkt = ca.Function("chain_impact_kkt", [th, dth], [kkt, rhs])
         thm, dthm = ca.MX.sym("theta", n), ca.MX.sym("dtheta", n)
         K_m, r_m = kkt_f(thm, dthm)
-        sol = ca.solve(K_m, r_m, "lapacklu")
+        sol = ca.solve(K_m, r_m, "qr")
         dth_plus, F, v_old = sol[:n], sol[n + 2:], sol[n:n + 2]
         self.impact = ca.Function("chain_impact", [thm, dthm], [dth_plus, F, v_old],
                                   ["theta", "dtheta_minus"], ["dtheta_plus", "F",
@@ -305,6 +332,31 @@ class ChainModel:
         self.actuated = spec.actuated or (False,) + (True,) * (self.n - 1)
         _, B = joint_map(self)
         self.input_matrix = B[:, [k for k, on in enumerate(self.actuated) if on]]
+
+    def scaled(self, e_m: float = 0.0, e_I: float = 0.0, e_l: float = 0.0,
+               e_d: float = 0.0) -> "ChainModel":
+        """The estimated robot of thesis §4.3 for this chain: every link's m(1+e_m),
+        I(1+e_I), l(1+e_l) and COM distance c(1+e_d), the point masses' m(1+e_m)."""
+        s = self.spec
+        link = lambda k: replace(k, m=k.m * (1 + e_m), I=k.I * (1 + e_I), l=k.l * (1 + e_l),
+                                 c=k.c * (1 + e_d))
+        est = replace(s, leg=tuple(link(k) for k in s.leg),
+                      torso=link(s.torso) if s.torso else None,
+                      hip_mass=s.hip_mass * (1 + e_m), foot_mass=s.foot_mass * (1 + e_m))
+        return ChainModel(est, self.slope)
+
+    @property
+    def key(self) -> tuple:
+        """What identifies this robot's dynamics (for caches of estimates)."""
+        return ("chain", self.spec, self.slope)
+
+    @property
+    def leg_length(self) -> float:
+        return self.spec.leg_length
+
+    @property
+    def total_mass(self) -> float:
+        return self.spec.total_mass
 
     # ----------------------------------------------------------- geometry
     def omega_sign(self, i: int) -> float:

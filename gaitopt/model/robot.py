@@ -10,12 +10,17 @@ share their names and signatures across the robot families:
     ``energy(x, dx) -> E``, ``swing_foot(x) -> p``, ``swing_foot_velocity(x, dx) -> v``,
     ``impact_full(x, dx_minus) -> (dx_plus, impulse, old_stance_foot_v)`` (the plastic
     impact of eq. 2.46), ``relabel(x, dx) -> (x, dx)`` (eq. 2.47), ``transition(x,
-    dx_minus) -> (x_plus, dx_plus)``,
+    dx_minus) -> (x_plus, dx_plus)``, ``inverse_dynamics(x, dx, ddx) -> tau``,
+    ``stance_force(x, dx, ddx) -> F`` (the stance foot's ground reaction, tangential and
+    normal to the ground), ``com(x) -> c``, ``hip(x) -> p``, ``torso_angle(x) -> angle``
+    (from the ground's normal; 0 without a torso), ``torso_com(x) -> c`` (where a push
+    acts: the torso's COM, or the hip),
 
 plus ``name``, ``source``, ``slope`` [rad], ``n``, ``coordinate_names``, ``joint_names``
 (the stance ankle, then each joint between consecutive links), ``actuated`` (one flag a
-joint) and ``input_matrix`` B (n x motors: the motors' joint torques to generalised
-forces).  Two classes implement it:
+joint), ``input_matrix`` B (n x motors: the motors' joint torques to generalised
+forces), ``leg_length``, ``total_mass``, ``key`` (what identifies its dynamics) and
+``scaled(e_m, e_I, e_l, e_d)``, the estimated robot of thesis §4.3.  Two classes implement it:
 :class:`~gaitopt.model.biped.BipedModel` (the thesis's five-link robot in relative angles
 q, its torques the joint torques, B = I) and :class:`~gaitopt.model.chain.ChainModel`
 (any chain from a model file, in absolute angles θ).  :func:`load_robot` builds the right
@@ -67,6 +72,19 @@ class Robot(Protocol):
     impact_full: ca.Function
     relabel: ca.Function
     transition: ca.Function
+    inverse_dynamics: ca.Function
+    stance_force: ca.Function
+    com: ca.Function
+    hip: ca.Function
+    torso_angle: ca.Function
+    torso_com: ca.Function
+    leg_length: float
+    total_mass: float
+    key: tuple
+
+    def scaled(self, e_m: float = 0.0, e_I: float = 0.0, e_l: float = 0.0,
+               e_d: float = 0.0) -> "Robot":
+        """The estimated robot of thesis §4.3 (every link's m, I, l, d scaled)."""
 
 
 @dataclass(frozen=True)

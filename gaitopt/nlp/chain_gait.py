@@ -28,7 +28,9 @@ import casadi as ca
 import numpy as np
 
 from gaitopt.core.errors import SolverError, interrupted, interrupts_recorded
+from gaitopt.core.gait import Gait, HeelStrike
 from gaitopt.model.chain import ChainModel, joint_map
+from gaitopt.model.impact import impact_is_physical
 
 
 @dataclass(frozen=True)
@@ -228,3 +230,27 @@ def _straight_legs(model: ChainModel, a: float) -> np.ndarray:
         return np.concatenate([np.atleast_1d(v) for v in r])
     x0 = np.zeros(n)
     return least_squares(resid, x0).x
+
+
+def as_reference_gait(model: ChainModel, gait: ChainGait, step_height: float = 0.0) -> Gait:
+    """The chain gait as the :class:`~gaitopt.core.gait.Gait` every later layer walks (the
+    closed loop, the step map): q = θ (the chain's absolute angles), tau = B u (the
+    generalised forces of the joint torques), the energies, the swing foot and the heel
+    strike through the model's impact (eq. 2.46) and relabelling (eq. 2.47).  ``info``
+    carries the robot (``chain``: its :class:`~gaitopt.model.chain.ChainSpec`, motors as
+    the NLP had them), ``slope`` and ``step_height``."""
+    _, B = joint_map(model)
+    q, dq, ddq = gait.theta, gait.dtheta, gait.ddtheta
+    V = np.array(model.energy(q.T, dq.T)).ravel()
+    K = np.array([0.5 * d @ np.array(model.mass_matrix(x)) @ d for x, d in zip(q, dq)])
+    foot = np.array(model.swing_foot(q.T)).T
+    dq_plus, F, v_old = (np.array(v).ravel() for v in model.impact(q[-1], dq[-1]))
+    q_next, dq_next = (np.array(v).ravel() for v in model.transition(q[-1], dq[-1]))
+    ok, why = impact_is_physical(float(F[1]), float(v_old[1]))
+    heel = HeelStrike(t=gait.T, q=q[-1], dq_minus=dq[-1], dq_plus=dq_plus, q_next=q_next,
+                      dq_next=dq_next, impulse=F, old_stance_foot_vy=float(v_old[1]),
+                      physical=ok, reason=why)
+    return Gait(t=gait.t, q=q, dq=dq, ddq=ddq, tau=gait.u @ B.T, K=K, P=V - K, V=V,
+                foot=foot, heel_strike=heel, source="chain_nlp",
+                info={"chain": model.spec, "slope": model.slope, "step_height": step_height,
+                      "ipopt_status": gait.status, "objective": gait.objective})

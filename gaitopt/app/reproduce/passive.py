@@ -203,9 +203,11 @@ def _chain_gaits(ctx: ReproduceContext) -> None:
     from dataclasses import replace
     from gaitopt.analysis.passive import PassiveStepMap
     from gaitopt.app.chain_gait import load_chain_gait_problem, run_chain_gait
-    from gaitopt.control.chain_loop import ChainCTCLoop
+    from gaitopt.control.closed_loop import ClosedLoop
+    from gaitopt.control.settings import SimulationSettings
+    from gaitopt.control.spec import ControllerSpec
     from gaitopt.model.chain import ChainModel, load_chain
-    from gaitopt.nlp.chain_gait import ChainGaitSpec, solve_chain_gait
+    from gaitopt.nlp.chain_gait import ChainGaitSpec, as_reference_gait, solve_chain_gait
     rep, rows, result = ctx.report, [], {}
     # each robot on level ground and down 0.05 rad (the kneed walker's file goes down)
     runs = (("compass-gait-powered", "compass-gait-powered", ()),
@@ -228,18 +230,20 @@ def _chain_gaits(ctx: ReproduceContext) -> None:
     lc = PassiveStepMap(cg).limit_cycle(np.array([-0.27, -0.27, 1.09, -0.38]), 0.73)
     g80 = solve_chain_gait(cg, ChainGaitSpec(intervals=80, step_length=lc.step_length,
                                              ground=False, period_min=0.5, period_max=1.0))
-    kw_spec = load_chain(robots / "kneed-walker.toml")
+    kw_spec = replace(load_chain(robots / "kneed-walker.toml"), actuated=(True,) * 4)
     kw = ChainModel(kw_spec, 0.0)
     full = solve_chain_gait(kw, ChainGaitSpec(intervals=40, step_length=0.3,
                                               actuated=(True,) * 4, period_max=1.5))
     heavy = ChainModel(replace(kw_spec, hip_mass=1.2 * kw_spec.hip_mass), 0.0)
-    walks = {k: ChainCTCLoop(m, kw, full).walk(ctx.steps)
-             for k, m in (("exact", kw), ("hip +20 %", heavy))}
+    ctc = ControllerSpec(name="ctc", kind="ctc", lam=20.0)
+    reference = as_reference_gait(kw, full)
+    walks = {k: ClosedLoop(m, ctc, reference, settings=SimulationSettings(steps=ctx.steps),
+                           estimated=kw).run() for k, m in (("exact", kw), ("hip +20 %", heavy))}
     result["compass_nlp_vs_passive"] = {"nlp_step_period": g80.T, "passive_step_period":
                                         lc.step_period, "nlp_peak_torque": float(
                                             np.abs(g80.u).max())}
-    result["kneed_walker_ctc"] = {k: {"steps": w.steps, "fell": w.fell,
-                                      "mean_tracking_error": float(w.error.mean())}
+    result["kneed_walker_ctc"] = {k: {"steps": w.steps_completed, "fell": w.fell,
+                                      "mean_tracking_error": w.metrics["mean_tracking_error"]}
                                   for k, w in walks.items()}
     ctx.summary["chain_gaits"] = result
     rep.para("Powered gaits of robots from model files (`gaitopt chain-gait`: collocation "
@@ -251,6 +255,10 @@ def _chain_gaits(ctx: ReproduceContext) -> None:
              f"cycle: step time {g80.T:.5f} s against {lc.step_period:.5f} s by Newton on the "
              f"step map, peak hip torque {np.abs(g80.u).max():.1e} N m (→ 0 as h²). "
              f"Computed torque on a fully actuated kneed walker's gait walks "
-             + "; ".join(f"{k}: {w.steps} steps, mean error {w.error.mean():.4f} rad"
-                         + (" (fell)" if w.fell else "") for k, w in walks.items()) + ".")
+             + "; ".join(f"{k}: {w.steps_completed} steps"
+                         + (" (fell)" if w.fell else
+                            f", mean error {w.metrics['mean_tracking_error']:.4f} rad")
+                         for k, w in walks.items())
+             + " (the closed loop of the thesis robot: compiled RK4, physical heel strikes, "
+             "the stance foot's contact checked).")
     rep.figure("chain/kneed-walker-slope/stick.png", "A kneed walker's step down 0.05 rad")

@@ -1,0 +1,187 @@
+"""One closed loop and one step map for every robot (issue #27): the chain robots from model
+files walk, and are analysed, by the same compiled loop as the thesis's five-link robot.
+
+The checks use other expressions than the code under test: the thesis robot built as a
+chain (absolute angles θ, derived from its own energies) against ``BipedModel`` (relative
+angles q); computed torque's error dynamics ë + 2λė + λ²e = 0 are linear, so the two
+robots' closed loops must walk the same motion, θ = M q, to round-off, model errors
+included (§4.3's estimate maps through the same linear change of coordinates)."""
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gaitopt.control.closed_loop import ClosedLoop
+from gaitopt.control.settings import SimulationSettings
+from gaitopt.control.spec import ControllerSpec, Uncertainty
+from gaitopt.core.errors import SpecError
+from gaitopt.model.chain import ChainModel, load_chain, thesis_chain
+from gaitopt.nlp.chain_gait import ChainGaitSpec, as_reference_gait, solve_chain_gait
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def thesis_as_chain():
+    return ChainModel(replace(thesis_chain(), actuated=(True,) * 5))
+
+
+@pytest.fixture(scope="module")
+def kneed_walker():
+    """The kneed walker with a motor at every joint and its 0.3 m gait (N = 40)."""
+    spec = replace(load_chain(ROOT / "problems/robots/kneed-walker.toml"),
+                   actuated=(True,) * 4)
+    model = ChainModel(spec, 0.0)
+    gait = solve_chain_gait(model, ChainGaitSpec(intervals=40, step_length=0.3,
+                                                 actuated=(True,) * 4, period_max=1.5))
+    return model, gait, as_reference_gait(model, gait)
+
+
+def _in_absolute_angles(gait, M):
+    """The five-link gait with every angle array mapped θ = M q."""
+    info = {k: (np.asarray(v) @ M.T if k in ("q_fine", "dq_fine", "ddq_fine") else v)
+            for k, v in gait.info.items()}
+    return replace(gait, q=gait.q @ M.T, dq=gait.dq @ M.T, ddq=gait.ddq @ M.T, info=info)
+
+
+def test_the_chain_robots_new_functions_match_the_five_link_robot(model, thesis_as_chain,
+                                                                  rng):
+    """stance_force, com, hip, torso_angle, torso_com and inverse_dynamics of the thesis
+    chain (absolute angles) equal BipedModel's (relative angles) at random states, 1e-10."""
+    c, M = thesis_as_chain, model.M
+    for _ in range(3):
+        q, dq, ddq = (rng.uniform(-0.6, 0.6, 5) for _ in range(3))
+        th, dth, ddth = M @ q, M @ dq, M @ ddq
+        for name, a, b in (("stance_force", (q, dq, ddq), (th, dth, ddth)),
+                           ("com", (q,), (th,)), ("hip", (q,), (th,)),
+                           ("torso_angle", (q,), (th,)), ("torso_com", (q,), (th,))):
+            np.testing.assert_allclose(np.array(getattr(c, name)(*b)).ravel(),
+                                       np.array(getattr(model, name)(*a)).ravel(),
+                                       atol=1e-10, err_msg=name)
+        # generalised forces map by the transpose: tau_q = Mᵀ tau_θ
+        np.testing.assert_allclose(M.T @ np.array(c.inverse_dynamics(th, dth, ddth)).ravel(),
+                                   np.array(model.inverse_dynamics(q, dq, ddq)).ravel(),
+                                   atol=1e-9)
+
+
+def test_the_chain_stance_force_balances_the_robots_momentum(kneed_walker, rng):
+    """F = Σ m_i a_i − m g written link by link from the joint points (a different
+    expression from the code's centre of mass), for the kneed walker on a slope."""
+    spec = kneed_walker[0].spec
+    m = ChainModel(spec, 0.07)
+    th, dth, ddth = (rng.uniform(-0.4, 0.4, m.n) for _ in range(3))
+    h = 1e-4
+    P = lambda t: np.array(m.joint_points(th + t * dth + 0.5 * t ** 2 * ddth))
+    acc = (P(h) - 2 * P(0) + P(-h)) / h ** 2            # every joint point's acceleration
+    k = len(spec.leg)
+    a_com = np.zeros(2)
+    links = list(spec.leg) + list(reversed(spec.leg))
+    stance_pts = list(range(k + 1))
+    swing_pts = list(range(k, m.n + 1))
+    for i, lk in enumerate(links):                       # COM at c from the foot-side joint
+        if i < k:
+            lo, hi = stance_pts[i], stance_pts[i + 1]
+            frac = lk.c / lk.l
+        else:
+            j = i - k
+            lo, hi = swing_pts[j], swing_pts[j + 1]      # from the hip down: c from the foot
+            frac = 1 - lk.c / lk.l
+        a_com += lk.m * (acc[:, lo] + frac * (acc[:, hi] - acc[:, lo]))
+    a_com += spec.hip_mass * acc[:, k] + spec.foot_mass * acc[:, -1]
+    g = spec.g * np.array([np.sin(0.07), -np.cos(0.07)])
+    want = a_com - spec.total_mass * g
+    np.testing.assert_allclose(np.array(m.stance_force(th, dth, ddth)).ravel(), want,
+                               rtol=1e-5, atol=1e-4)
+
+
+@pytest.mark.parametrize("case", ["none", "40"])
+def test_the_thesis_chain_walks_the_five_link_robots_motion(model, thesis_as_chain,
+                                                            smooth24_gait, case):
+    """Computed torque on the thesis robot built as a chain walks θ = M q of the
+    five-link loop: the same samples, heel-strike times and torques (τ_q = Mᵀ τ_θ) to
+    1e-9, with the exact model and with every parameter 40 % off."""
+    spec = ControllerSpec(name="ctc", kind="ctc", lam=20.0)
+    settings = SimulationSettings(steps=4)
+    unc = Uncertainty.case(case)
+    five = ClosedLoop(model, spec, smooth24_gait, unc, settings).run()
+    chain = ClosedLoop(thesis_as_chain, spec, _in_absolute_angles(smooth24_gait, model.M),
+                       unc, settings).run()
+    assert five.steps_completed == chain.steps_completed == 4
+    assert len(five.t) == len(chain.t)
+    np.testing.assert_allclose(chain.t, five.t, atol=1e-9)
+    np.testing.assert_allclose(chain.q, five.q @ model.M.T, atol=1e-9)
+    np.testing.assert_allclose(chain.dq, five.dq @ model.M.T, atol=1e-8)
+    np.testing.assert_allclose(chain.tau @ model.M, five.tau, atol=1e-6)
+    np.testing.assert_allclose(chain.step_times, five.step_times, atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["ctc", "smc"])
+def test_ctc_and_smc_walk_the_kneed_walker(kneed_walker, kind):
+    """The kneed walker (a model file's robot) walks 5 steps under CTC and SMC in the
+    compiled loop: every heel strike physical (the loop accepts no other) and at the
+    reference's step time to 1 %; its stance foot pushes on the ground all along; with
+    40 % model errors the tracking error grows but the walk holds."""
+    model, gait, ref = kneed_walker
+    spec = ControllerSpec(name=kind, kind=kind, lam=20.0)
+    runs = {case: ClosedLoop(model, spec, ref, Uncertainty.case(case),
+                             SimulationSettings(steps=5)).run() for case in ("none", "40")}
+    for case, r in runs.items():
+        assert not r.fell and r.steps_completed == 5, (case, r.fall_reason)
+        np.testing.assert_allclose(np.diff(np.r_[0.0, r.step_times]), gait.T, rtol=0.01)
+        assert r.metrics["stance_normal_force_min"] > 0
+        assert all(c.impulse[1] > 0 for c in r.heel_strikes)
+        assert r.q.shape[1] == model.n and r.heel_strike_states.shape == (5, 2 * model.n)
+    assert runs["none"].metrics["mean_tracking_error"] < 5e-3
+    assert (runs["40"].metrics["mean_tracking_error"]
+            > 2 * runs["none"].metrics["mean_tracking_error"])
+
+
+def test_a_given_estimate_replaces_the_uncertainty(kneed_walker):
+    """``estimated=``: the controller's model is the one given.  A true robot whose hip is
+    20 % heavier than the controller believes still walks, with a larger error than the
+    exact model's."""
+    model, _, ref = kneed_walker
+    heavy = ChainModel(replace(model.spec, hip_mass=1.2 * model.spec.hip_mass), 0.0)
+    spec = ControllerSpec(name="ctc", kind="ctc", lam=20.0)
+    exact = ClosedLoop(model, spec, ref, settings=SimulationSettings(steps=5)).run()
+    off = ClosedLoop(heavy, spec, ref, settings=SimulationSettings(steps=5),
+                     estimated=model).run()
+    assert not off.fell and off.steps_completed == 5
+    assert off.metrics["mean_tracking_error"] > 2 * exact.metrics["mean_tracking_error"]
+
+
+def test_motors_the_law_needs_are_checked(kneed_walker):
+    """CTC on a robot without an ankle motor, hzd_io on a chain robot and SMC gains for
+    another number of joints are refused, naming the key."""
+    model, _, ref = kneed_walker
+    no_ankle = ChainModel(replace(model.spec, actuated=(False, True, True, True)), 0.0)
+    with pytest.raises(SpecError, match="no motor at stance ankle") as exc:
+        ClosedLoop(no_ankle, ControllerSpec(name="c", kind="ctc", lam=20.0), ref)
+    assert exc.value.key == "controller.kind"
+    with pytest.raises(SpecError, match="five-link"):
+        ClosedLoop(model, ControllerSpec(name="h", kind="hzd_io", lam=20.0), ref)
+    bad = ControllerSpec(name="s", kind="smc", lam=20.0, eta=(1.0, 2.0, 3.0, 4.0, 5.0))
+    with pytest.raises(SpecError, match="5 switching gains for a robot of 4") as exc:
+        ClosedLoop(model, bad, ref)
+    assert exc.value.key == "controller.eta"
+    one = ControllerSpec(name="s", kind="smc", lam=20.0, eta=(3.0,) * 5)
+    np.testing.assert_array_equal(ClosedLoop(model, one, ref).eta, np.full(4, 3.0))
+
+
+def test_the_step_map_of_a_chain_robot_agrees_with_differences(kneed_walker):
+    """The one step map on the kneed walker under SMC with 40 % errors: a fixed point to
+    1e-10, a stable orbit, and the Jacobian by sensitivities equal to central differences
+    of the walked map (which the check resolves: its largest entry is 1000x their
+    disagreement)."""
+    from gaitopt.analysis.stability import analyse
+    from gaitopt.analysis.step_map import StepMap
+    model, _, ref = kneed_walker
+    cl = ClosedLoop(model, ControllerSpec(name="smc", kind="smc", lam=20.0), ref,
+                    Uncertainty.case("40"))
+    res = analyse(StepMap(cl))
+    assert res.fixed_point.shape == (2 * model.n,) and res.jacobian.shape == (8, 8)
+    assert res.fixed_point_residual < 1e-10 and res.stable
+    assert res.fd_check_resolved and res.fd_check_relative_error < 1e-5
