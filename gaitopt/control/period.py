@@ -184,8 +184,8 @@ def build_touchdown(model: Robot, reference: ca.Function) -> ca.Function:
     n = model.n
     x, t = ca.MX.sym("x_minus", 2 * n), ca.MX.sym("t_ref")
     q, dq = x[:n], x[n:]
-    _, F, v_old = model.impact_full(q, dq)
-    q_next, dq_next = model.transition(q, dq)
+    dq_plus, F, v_old = model.impact_full(q, dq)
+    q_next, dq_next = model.relabel(q, dq_plus)           # the transition, eq. 2.47
     return ca.Function("touchdown", [x, t],
                        [model.swing_foot(q)[0], model.swing_foot_velocity(q, dq)[1], F,
                         v_old[1], ca.vertcat(q_next, dq_next), reference(t)[0]],

@@ -296,17 +296,19 @@ class ChainModel:
         Ja = ca.substitute(ca.jacobian(pts[-1], xa), base, ca.DM.zeros(2))
         kkt = ca.blockcat([[Da, -Ja.T], [Ja, ca.SX.zeros(2, 2)]])
         rhs = ca.vertcat(ca.mtimes(Da, ca.vertcat(dth, 0, 0)), ca.SX.zeros(2))
-        # the KKT system is solved numerically (Householder QR: differentiable, and it
-        # generates C for the closed loop): a symbolic solve loses digits when parts are
-        # nearly massless (the simplest walker)
+        # the KKT system is solved numerically (LU with partial pivoting, differentiable):
+        # a symbolic solve loses digits when parts are nearly massless (the simplest walker)
         kkt_f = self.impact_kkt = ca.Function("chain_impact_kkt", [th, dth], [kkt, rhs])
         thm, dthm = ca.MX.sym("theta", n), ca.MX.sym("dtheta", n)
         K_m, r_m = kkt_f(thm, dthm)
-        sol = ca.solve(K_m, r_m, "qr")
-        dth_plus, F, v_old = sol[:n], sol[n + 2:], sol[n:n + 2]
-        self.impact = ca.Function("chain_impact", [thm, dthm], [dth_plus, F, v_old],
-                                  ["theta", "dtheta_minus"], ["dtheta_plus", "F",
-                                                              "old_stance_foot_v"])
+        for name, solver in (("impact_full", "qr"), ("impact", "lapacklu")):
+            # Householder QR, which generates C, for the compiled closed loop; LAPACK's LU
+            # in process (the step maps of passive walkers): the same impact to round-off
+            sol = ca.solve(K_m, r_m, solver)
+            dth_plus, F, v_old = sol[:n], sol[n + 2:], sol[n:n + 2]
+            setattr(self, name, ca.Function(f"chain_{name}", [thm, dthm],
+                                            [dth_plus, F, v_old], ["theta", "dtheta_minus"],
+                                            ["dtheta_plus", "F", "old_stance_foot_v"]))
         R = ca.DM(self.relabel_matrix())
         self.relabel = ca.Function("chain_relabel", [th, dth],
                                    [ca.mtimes(R, th), ca.mtimes(R, dth)], ["theta", "dtheta"],
@@ -321,7 +323,6 @@ class ChainModel:
         coordinates named by link, the joints by the links they join, the motors of the
         model file (every joint but the ankle when it does not say) and B."""
         spec = self.spec
-        self.impact_full = self.impact
         self.joint_positions = self.joint_points
         self.name, self.source = spec.name, spec.source
         side = (["stance "] * len(spec.leg) + ([""] if spec.torso else [])
