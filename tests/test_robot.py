@@ -116,3 +116,58 @@ def test_gaitopt_model_prints_one_summary_for_a_preset_and_its_file(capsys):
     same = [ln for ln in preset[1:] if "build time" not in ln]
     assert same == [ln for ln in file[1:] if "build time" not in ln]
     assert any("cond(D) upright    : 178.6" in ln for ln in same)
+
+
+def test_rabbits_model_file_is_the_rabbit_preset():
+    """problems/robots/rabbit.toml (c from the foot-side joint, read from FROST's URDF) is
+    the built-in preset exactly, a five-link robot without an ankle motor."""
+    from gaitopt.model.params import BipedParams
+    r, p = load_robot("rabbit"), load_robot(robots_dir() / "rabbit.toml")
+    assert isinstance(p, BipedModel) and p.params == BipedParams.rabbit()
+    assert p.actuated == r.actuated == (False, True, True, True, True)
+    np.testing.assert_array_equal(p.input_matrix, np.eye(5)[:, 1:])
+    assert summarize(p) == summarize(r).__class__(**{**vars(summarize(r)),
+                                                     "source": p.source})
+
+
+def _problem(tmp_path, body: str) -> Path:
+    path = tmp_path / "p.toml"
+    path.write_text(body)
+    (tmp_path / "robots").mkdir(exist_ok=True)
+    for name in ("rabbit", "kneed-walker"):
+        (tmp_path / "robots" / f"{name}.toml").write_text(
+            (robots_dir() / f"{name}.toml").read_text())
+    (tmp_path / "robots" / "no-knee-motor.toml").write_text(   # RABBIT, stance knee idle
+        (robots_dir() / "rabbit.toml").read_text().replace(
+            "actuated = [false, true, true, true, true]",
+            "actuated = [false, false, true, true, true]"))
+    return path
+
+
+HZD_HEAD = ('[problem]\nkind = "{kind}"\n[robot]\nfile = "robots/{robot}.toml"\n'
+            '[nlp]\nstep_length = 0.4\nspeed = 0.6\n')
+
+
+def test_a_five_link_problem_takes_its_robot_from_a_model_file(tmp_path):
+    """``[robot] file`` gives the five-link parameters; RABBIT's file has no ankle motor,
+    so a dynamic gait of it has no ankle torque unless the file asks for one."""
+    from gaitopt.app.spec import load_problem
+    from gaitopt.model.params import BipedParams
+    spec = load_problem(_problem(tmp_path, HZD_HEAD.format(kind="dynamic", robot="rabbit")))
+    assert spec.params == BipedParams.rabbit() and spec.nlp.ankle_torque is False
+
+
+@pytest.mark.parametrize("body,key,words", [
+    (HZD_HEAD.format(kind="dynamic", robot="kneed-walker"), "robot.file", "chain_gait"),
+    (HZD_HEAD.format(kind="dynamic", robot="missing"), "robot.file", "no such model file"),
+    (HZD_HEAD.format(kind="hzd", robot="no-knee-motor"), "robot.file", "both knees and hips"),
+    (HZD_HEAD.format(kind="dynamic", robot="rabbit") + "ankle_torque = true\n",
+     "nlp.ankle_torque", "no ankle motor"),
+    (HZD_HEAD.format(kind="hzd", robot="rabbit") + '[params]\npreset = "thesis"\n',
+     "robot.file", "not both")])
+def test_a_bad_robot_file_of_a_five_link_problem_is_named(tmp_path, capsys, body, key, words):
+    path = _problem(tmp_path, body)
+    assert main(["optimize", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert key in err and words in err and "p.toml" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()

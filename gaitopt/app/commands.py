@@ -38,8 +38,7 @@ def cmd_model(args: argparse.Namespace) -> int:
     if args.params in BipedParams.PRESETS or resolve_robot_file(args.params) is not None:
         robot = load_robot(args.params)
     else:
-        robot = BipedModel(load_params(args.params))
-        robot.name = robot.source = args.params
+        robot = BipedModel(load_params(args.params), name=args.params, source=args.params)
     s = summarize(robot)
     kg, m, J = model_units(s.g)
     print(f"gaitopt robot {s.name} ({s.family}, from {s.source})"

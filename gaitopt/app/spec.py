@@ -104,13 +104,13 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
         if isinstance(p, Mapping) and p.get("kind") == "passive":
             raise SpecError("a passive-walking problem: run it with `gaitopt limit-cycle "
                             "FILE --out DIR`", key="problem.kind")
-        top = Table(data, "", ("problem", "params", "design", "initial", "injection",
-                               "integrator", "nlp", "sweep", "terrain"))
+        top = Table(data, "", ("problem", "params", "robot", "design", "initial",
+                               "injection", "integrator", "nlp", "sweep", "terrain"))
         prob = top.sub("problem", ("name", "kind", "description"))
         prob.string("description", "")              # checked, though only people read it
         kind = prob.string("kind", "design", choices=KINDS)
         name = prob.string("name", Path(source).stem)
-        params = BipedParams.from_mapping(data.get("params", {"preset": "thesis"}))
+        params, ankle_motor = _robot_params(top, data, source)
         design = None
         if kind in ("design", "constraint_functions") or top.has("design"):
             d = top.sub("design", ("speed", "knee_bias", "alpha", "beta", "lambda", "approach"))
@@ -145,11 +145,46 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
         if top.has("sweep"):
             sweep = parse_sweep_section(data["sweep"])
         slope, nlp = _parse_terrain(top, kind, nlp)
+        if nlp is not None and not ankle_motor and nlp.ankle_torque:
+            if "ankle_torque" in data.get("nlp", {}):
+                raise SpecError("the robot's model file has no ankle motor: set "
+                                "nlp.ankle_torque = false or use a model file with one",
+                                key="nlp.ankle_torque")
+            nlp = replace(nlp, ankle_torque=False)
         return ProblemSpec(name=name, kind=kind, params=params, design=design, initial=initial,
                            injection=injection, start_search=search, integrator=integrator,
                            nlp=nlp, sweep=sweep, source=source, raw=dict(data), slope=slope)
     except SpecError as exc:
         raise exc.with_source(source) from None
+
+
+def _robot_params(top: Table, data: Mapping[str, Any], source: str
+                  ) -> tuple[BipedParams, bool]:
+    """The five-link robot of a problem file and whether it has an ankle motor: ``[params]``
+    (a preset or numbers, the thesis's by default) or ``[robot] file``, a model file
+    (``problems/robots/``, relative to the problem file) of a five-link robot."""
+    if not top.has("robot"):
+        return BipedParams.from_mapping(data.get("params", {"preset": "thesis"})), True
+    if top.has("params"):
+        raise SpecError("give the robot once: [params] or [robot] file, not both",
+                        key="robot.file")
+    from gaitopt.model.chain import load_chain
+    from gaitopt.model.robot import five_link_params
+    name = top.sub("robot", ("file",)).string("file", required=True)
+    path = Path(source).parent / name
+    if not path.is_file():
+        raise SpecError(f"no such model file {path}", key="robot.file")
+    chain = load_chain(path)
+    params = five_link_params(chain)
+    if params is None:
+        raise SpecError(f"{path} is not a five-link robot (legs of two links, a torso, no "
+                        "point masses or knee locks): its periodic gait is a chain_gait "
+                        "problem (gaitopt chain-gait)", key="robot.file")
+    motors = chain.actuated or (True,) * 5
+    if not all(motors[1:]):
+        raise SpecError(f"{path}: the five-link robot's gaits need motors at both knees and "
+                        "hips (the ankle may have none)", key="robot.file")
+    return params, bool(motors[0])
 
 
 def _parse_terrain(top: Table, kind: str, nlp):

@@ -97,8 +97,12 @@ class BipedModel:
         ``flight_mass_matrix(theta_a) -> D_a``, ``flight_contact_jacobian(theta_a) -> J_a``.
     """
 
-    def __init__(self, params: BipedParams | None = None, slope: float = 0.0):
+    def __init__(self, params: BipedParams | None = None, slope: float = 0.0, *,
+                 name: str = "five-link", source: str = "",
+                 actuated: tuple[bool, ...] | None = None):
         t0 = time.perf_counter()
+        self.name, self.source = name, source
+        self.actuated = tuple(actuated) if actuated else (True,) * 5
         self.params = params if params is not None else BipedParams.thesis()
         self.slope = float(slope)
         p = self.params
@@ -184,19 +188,20 @@ class BipedModel:
 
     def _robot_interface(self) -> None:
         """The names of :class:`gaitopt.model.robot.Robot`: q are the joint angles, tau the
-        joint torques, every joint has a motor (the thesis's ankle included)."""
-        self.name, self.source, self.n = "five-link", "", 5
+        joint torques, the motors as given (by default every joint, the thesis's ankle
+        included; RABBIT has none at the ankle); B the columns of I of the motors."""
+        self.n = 5
         self.coordinate_names = ("q0", "q1", "q2", "q3", "q4")
         self.joint_names = ("stance ankle", "stance knee", "stance hip", "swing hip",
                             "swing knee")
-        self.actuated = (True,) * 5
-        self.input_matrix = np.eye(5)
+        self.input_matrix = np.eye(5)[:, [j for j, on in enumerate(self.actuated) if on]]
 
     def scaled(self, e_m: float = 0.0, e_I: float = 0.0, e_l: float = 0.0,
                e_d: float = 0.0) -> "BipedModel":
         """The estimated robot of thesis §4.3: every link's m(1+e_m), I(1+e_I), l(1+e_l),
         d(1+e_d), on the same slope."""
-        return BipedModel(self.params.scaled(e_m, e_I, e_l, e_d), self.slope)
+        return BipedModel(self.params.scaled(e_m, e_I, e_l, e_d), self.slope,
+                          name=self.name, source=self.source, actuated=self.actuated)
 
     @property
     def key(self) -> tuple:

@@ -142,10 +142,9 @@ def resolve_robot_file(name: str | Path) -> Path | None:
 
 def five_link_params(spec: ChainSpec) -> BipedParams | None:
     """The five-link parameters of a chain that is the thesis's kind of robot (legs of two
-    links, a torso, no point masses, no knee locks, every joint actuated or the motors not
-    stated), else None."""
+    links, a torso, no point masses, no knee locks), else None."""
     if (len(spec.leg) != 2 or spec.torso is None or spec.hip_mass or spec.foot_mass
-            or spec.knee_lock or (spec.actuated and not all(spec.actuated))):
+            or spec.knee_lock):
         return None
     links = spec.links
     return BipedParams(m=tuple(k.m for k in links), I=tuple(k.I for k in links),
@@ -160,10 +159,10 @@ def load_robot(source: Union[str, Path], slope: float = 0.0) -> Robot:
     for an unknown name."""
     name = str(source)
     if name in BipedParams.PRESETS:
-        model = _named(BipedModel(BipedParams.preset(name), slope), name, name)
-        if name.startswith("rabbit"):          # RABBIT has no ankle motor (point feet)
-            model.actuated, model.input_matrix = (False,) + (True,) * 4, np.eye(5)[:, 1:]
-        return model
+        # RABBIT has no ankle motor (point feet)
+        motors = (False,) + (True,) * 4 if name.startswith("rabbit") else None
+        return BipedModel(BipedParams.preset(name), slope, name=name, source=name,
+                          actuated=motors)
     path = resolve_robot_file(source)
     if path is None:
         raise SpecError(f"not a robot preset ({', '.join(BipedParams.PRESETS)}) nor a model "
@@ -172,14 +171,10 @@ def load_robot(source: Union[str, Path], slope: float = 0.0) -> Robot:
                         source=name)
     spec = parse_chain(read_toml(path, "model file"), str(path))
     params = five_link_params(spec)
-    if params is not None:
-        return _named(BipedModel(params, slope), spec.name, str(path))
+    if params is not None:          # the motors a five-link file does not state: all
+        return BipedModel(params, slope, name=spec.name, source=str(path),
+                          actuated=spec.actuated or None)
     return ChainModel(spec, slope)
-
-
-def _named(model: BipedModel, name: str, source: str) -> BipedModel:
-    model.name, model.source = name, source
-    return model
 
 
 def summarize(robot: Robot) -> RobotSummary:
