@@ -185,3 +185,47 @@ def test_the_step_map_of_a_chain_robot_agrees_with_differences(kneed_walker):
     assert res.fixed_point.shape == (2 * model.n,) and res.jacobian.shape == (8, 8)
     assert res.fixed_point_residual < 1e-10 and res.stable
     assert res.fd_check_resolved and res.fd_check_relative_error < 1e-5
+
+
+def test_a_chain_gait_file_round_trips_as_the_reference_gait(kneed_walker, tmp_path):
+    """gait.npz of a chain robot keeps q = θ and the robot's record (motors included): read
+    back, it is the same reference and builds the same robot; a broken record is named."""
+    from gaitopt.app import io
+    from gaitopt.app.workflows import gait_model
+    from gaitopt.core.gait_file import gait_arrays, read_gait
+    model, _, ref = kneed_walker
+    io.write_npz(tmp_path / "gait.npz", **gait_arrays(ref))
+    back = read_gait(tmp_path)
+    for k in ("t", "q", "dq", "ddq", "tau", "V", "foot"):
+        np.testing.assert_array_equal(getattr(back, k), getattr(ref, k))
+    robot = gait_model(back)
+    assert robot.spec == replace(model.spec, source=robot.spec.source)
+    assert robot.actuated == (True,) * 4
+    arrays = gait_arrays(ref)
+    arrays["robot_json"] = np.array("[1, 2]")
+    del arrays["checksums_json"]
+    io.write_npz(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(SpecError) as exc:
+        read_gait(tmp_path / "bad.npz")
+    assert exc.value.key == "robot_json"
+
+
+@pytest.mark.slow          # ~15 s with an empty compile cache: an NLP, a loop, a step map
+def test_optimize_simulate_and_stability_of_a_model_files_robot(tmp_path, capsys):
+    """The commands a user types for a robot from a model file: ``optimize`` (the chain
+    problem), then ``simulate`` and ``stability`` of its result folder, each with a
+    summary.json naming the robot."""
+    import json
+    from gaitopt.app.cli import main
+    g, s, f = tmp_path / "g", tmp_path / "s", tmp_path / "f"
+    assert main(["optimize", "kneed-walker-actuated", "--out", str(g), "--quiet"]) == 0
+    assert main(["simulate", "smc", "--gait", str(g), "--steps", "4", "--uncertainty", "40",
+                 "--out", str(s), "--quiet"]) == 0
+    sim = json.loads((s / "summary.json").read_text())
+    assert sim["steps_completed"] == 4 and not sim["fell"]
+    assert sim["robot"]["name"] == "kneed-walker" and sim["robot"]["n"] == 4
+    assert sim["thesis_mean_tracking_error"] is None
+    assert main(["stability", "ctc", "--gait", str(g), "--out", str(f), "--quiet"]) == 0
+    st = json.loads((f / "summary.json").read_text())
+    assert st["stable"] and len(st["fixed_point"]) == 8 and "stance shank" in st["section"]
+    capsys.readouterr()

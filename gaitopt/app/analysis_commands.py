@@ -43,6 +43,17 @@ def cmd_limit_cycle(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_optimize(args: argparse.Namespace) -> int:
+    """``gaitopt optimize``: the periodic gait of a problem file, whichever robot it is on
+    (a ``chain_gait`` file, a robot from a model file, goes to :func:`cmd_chain_gait`, of
+    which ``gaitopt chain-gait`` is the older name)."""
+    from gaitopt.app import commands
+    from gaitopt.app.passive import problem_kind
+    if problem_kind(Path(resolve(args.file, "problems"))) == "chain_gait":
+        return cmd_chain_gait(args)
+    return commands.cmd_optimize(args)
+
+
 def cmd_chain_gait(args: argparse.Namespace) -> int:
     from gaitopt.app.chain_gait import load_chain_gait_problem, run_chain_gait
     prob = load_chain_gait_problem(resolve(args.file, "problems"), args.set)

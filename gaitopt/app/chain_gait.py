@@ -3,7 +3,7 @@ file of kind ``chain_gait`` (a model file in ``problems/robots/``, the terrain a
 targets); thin wiring over :mod:`gaitopt.nlp.chain_gait`."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import matplotlib
@@ -14,7 +14,9 @@ from gaitopt.app.passive import stick_figure, robot_problem
 from gaitopt.core.errors import SolverError, SpecError
 from gaitopt.core.tables import blame_overrides
 from gaitopt.model.chain import ChainModel, ChainSpec
-from gaitopt.nlp.chain_gait import ChainGait, ChainGaitSpec, solve_chain_gait
+from gaitopt.core.gait_file import gait_arrays
+from gaitopt.nlp.chain_gait import (ChainGait, ChainGaitSpec, as_reference_gait,
+                                    solve_chain_gait)
 
 matplotlib.use("Agg")
 
@@ -33,6 +35,7 @@ class ChainGaitProblem:
 
 
 def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
+    """A ``chain_gait`` problem file, validated (SpecError naming the file and key)."""
     path = Path(path)
     try:
         top, p, robot = robot_problem(path, overrides, "chain_gait", "chain-gait", "nlp")
@@ -106,9 +109,14 @@ def solve_chain_problem(prob: ChainGaitProblem, progress=None) -> ChainGait:
 def run_chain_gait(prob: ChainGaitProblem, out: Path, progress=None) -> dict:
     """Solve (after the continuation slopes), write gait.npz, summary.json and figures."""
     gait = solve_chain_problem(prob, progress)
-    model = ChainModel(prob.robot, prob.slope)
-    io.write_npz(out / "gait.npz", t=gait.t, theta=gait.theta, dtheta=gait.dtheta,
-                 ddtheta=gait.ddtheta, u=gait.u)
+    robot = replace(prob.robot, actuated=prob.nlp.actuated or prob.robot.actuated)
+    model = ChainModel(robot, prob.slope)
+    # the reference Gait every later command reads (q = θ, the robot's record), and the
+    # NLP's own arrays (θ, its rates, the joint torques u)
+    reference = as_reference_gait(model, gait, prob.nlp.step_height)
+    io.write_npz(out / "gait.npz", **{**gait_arrays(reference), "theta": gait.theta,
+                                      "dtheta": gait.dtheta, "ddtheta": gait.ddtheta,
+                                      "u": gait.u})
     summary = {"status": "solved", "ipopt_status": gait.status, "step_period": gait.T,
                "step_length": gait.step_length, "speed": gait.step_length / gait.T,
                "objective": gait.objective, "peak_torque": np.abs(gait.u).max(axis=0).tolist(),

@@ -119,7 +119,7 @@ def _gait_commands(sub) -> None:
     for name, func, files, what in (
             ("design", c.cmd_design, False, "design one step from the constraint functions (IDAS)"),
             ("energy", c.cmd_energy, True, "compare energy profiles of several designed gaits"),
-            ("optimize", c.cmd_optimize, False, "solve a periodic-gait NLP (collocation + Ipopt)"),
+            ("optimize", ac.cmd_optimize, False, "solve a periodic-gait NLP (collocation + Ipopt)"),
             ("sweep", c.cmd_sweep, False, "solve a sweep of periodic gaits with warm starts")):
         p = _add(sub, name, help=what)
         _problem_args(p, files, name)

@@ -183,9 +183,11 @@ def gait_model(gait: Gait) -> Robot:
     chain robot's spec, or the five-link robot's recorded parameters), else the thesis
     preset."""
     from gaitopt.model.params import BipedParams
-    if "chain" in gait.info:
-        from gaitopt.model.chain import ChainModel
-        return ChainModel(gait.info["chain"], float(gait.info.get("slope", 0.0)))
+    if "robot_record" in gait.info:
+        from gaitopt.model.chain import ChainModel, parse_chain
+        spec = parse_chain({"robot": gait.info["robot_record"]},
+                           str(gait.info.get("file", "the gait's robot record")))
+        return ChainModel(spec, float(gait.info.get("slope", 0.0)))
     params = gait.info.get("params")
     return BipedModel(BipedParams.from_mapping(params) if params else None,
                       float(gait.info.get("slope", 0.0)))
@@ -325,6 +327,17 @@ def run_compare(specs, gait: Gait, cases, out: Path, steps: int | None = None,
     return summary
 
 
+def section_text(model) -> str:
+    """What the Poincaré section of ``gaitopt stability`` is, in the robot's coordinates."""
+    five = model.coordinate_names[0] == "q0"
+    coords = ("(q0..q4, dq0..dq4) in relative angles" if five else
+              f"({', '.join(model.coordinate_names)} and their rates) in absolute angles")
+    return (f"just after impact and relabelling; state {coords}; the reference clock "
+            "restarts and the SMC integral is reset there, so neither is a state of the "
+            "section; the structural zero multiplier of the post-impact manifold "
+            "{y_swing = 0} is removed")
+
+
 def stability_summary(res, spec, closed_loop) -> dict:
     """``summary.json`` of ``gaitopt stability`` (issue contract keys first)."""
     return {
@@ -348,10 +361,7 @@ def stability_summary(res, spec, closed_loop) -> dict:
         "distance_from_reference": res.distance_from_reference,
         "newton_iterations": res.newton_iterations,
         "newton_residuals": list(res.newton_residuals),
-        "section": "just after impact and relabelling; state (q0..q4, dq0..dq4) in relative "
-                   "angles; the reference clock restarts and the SMC integral is reset there, "
-                   "so neither is a state of the section; the structural zero multiplier of "
-                   "the post-impact manifold {y_swing = 0} is removed",
+        "section": section_text(closed_loop.model),
         "controller": spec.name, "kind": spec.kind, "lambda": spec.lam,
         "uncertainty": closed_loop.uncertainty.as_dict(),
         "eta": None if closed_loop.eta is None else list(closed_loop.eta),

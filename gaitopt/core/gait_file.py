@@ -18,18 +18,23 @@ from gaitopt.core.gait import Gait, HeelStrike, Injection
 
 
 def gait_arrays(gait: Gait) -> dict[str, np.ndarray]:
-    """The arrays of ``gait.npz``: t (n,); q, dq, ddq, tau (n, 5); K, P, V (n,); foot (n, 2);
-    the injections (inj_t, inj_dV, inj_dq_jump); heel-strike state if any."""
+    """The arrays of ``gait.npz``: t (n,); q, dq, ddq, tau (n, c) (c coordinates: the
+    five-link robot's 5); K, P, V (n,); foot (n, 2); the injections (inj_t, inj_dV,
+    inj_dq_jump); heel-strike state if any; a chain robot's model-file record
+    (``robot_json``)."""
+    width = gait.q.shape[1]
     arrays = {"t": gait.t, "q": gait.q, "dq": gait.dq, "ddq": gait.ddq, "tau": gait.tau,
               "K": gait.K, "P": gait.P, "V": gait.V, "foot": gait.foot,
               "inj_t": np.array([i.t for i in gait.injections]),
               "inj_dV": np.array([i.dV for i in gait.injections]),
-              "inj_dq_jump": np.array([i.dq_jump for i in gait.injections]).reshape(-1, 5),
+              "inj_dq_jump": np.array([i.dq_jump for i in gait.injections]).reshape(-1, width),
               "source": np.array(gait.source), "status": np.array(gait.status)}
     for k, v in gait.info.items():
         if isinstance(v, np.ndarray) and k in ("grf", "t_fine", "q_fine", "dq_fine", "ddq_fine",
                                                "tau_fine", "V_fine", "grf_fine"):
             arrays[k] = v
+    if "robot_record" in gait.info:                # a chain robot's gait: its robot
+        arrays["robot_json"] = np.array(json.dumps(gait.info["robot_record"]))
     if gait.info.get("slope"):
         arrays["slope"] = np.array(float(gait.info["slope"]))
     if gait.info.get("step_height"):              # stairs: what a closed loop must walk
@@ -94,26 +99,28 @@ def read_gait(path: str | Path) -> Gait:
                         source=source) from None
     required = ("t", "q", "dq", "ddq")
     if "theta" in d and "q" not in d:
-        raise SpecError("a chain robot's gait (gaitopt chain-gait writes theta, not q): the "
-                        "closed loop, stability and robustness walk the five-link robot's "
-                        "gaits (from design or optimize)", source=source, key="theta")
+        raise SpecError("a chain robot's gait from an older gaitopt (theta without q and the "
+                        "robot's record): solve it again with gaitopt chain-gait, or give "
+                        "its problem file to --gait", source=source, key="theta")
     for k in required:
         if k not in d:
             raise SpecError("missing array; expected t, q, dq, ddq", source=source, key=k)
+    robot = _robot(d, source)
+    width = _width(robot.get("robot_record"))
     n = d["t"].shape[0]
-    if d["t"].ndim != 1 or n < 2 or any(d[k].shape != (n, 5) for k in ("q", "dq", "ddq")):
-        raise SpecError("arrays have inconsistent shapes (t (n,), q/dq/ddq (n, 5))",
+    if d["t"].ndim != 1 or n < 2 or any(d[k].shape != (n, width) for k in ("q", "dq", "ddq")):
+        raise SpecError(f"arrays have inconsistent shapes (t (n,), q/dq/ddq (n, {width}))",
                         source=source, key="q")
     for k in required:
         if not np.issubdtype(d[k].dtype, np.number) or not np.isfinite(d[k]).all():
             raise SpecError("contains NaN, inf or non-numbers", source=source, key=k)
-    _check_arrays(d, n, source)
+    _check_arrays(d, n, source, width)
     _check_fingerprints(d, source)           # swaps that every shape and value check passes
-    zeros5, zeros1 = np.zeros((n, 5)), np.zeros(n)
+    zeros5, zeros1 = np.zeros((n, width)), np.zeros(n)
     injections = tuple(Injection(t=float(t), dV=float(v), dq_jump=tuple(j), kind="recorded",
                                  monitor_before=math.nan, monitor_after=math.nan)
                        for t, v, j in zip(d.get("inj_t", []), d.get("inj_dV", []),
-                                          d.get("inj_dq_jump", np.zeros((0, 5)))))
+                                          d.get("inj_dq_jump", np.zeros((0, width)))))
     heel = None
     if "hs_q" in d:
         heel = HeelStrike(t=float(d["t"][-1]), q=d["hs_q"], dq_minus=d["hs_dq_minus"],
@@ -127,6 +134,7 @@ def read_gait(path: str | Path) -> Gait:
                 info={"file": source, **{k: d[k] for k in ("t_fine", "q_fine", "dq_fine",
                                                            "ddq_fine", "tau_fine", "grf")
                                          if k in d}, **_params(d, source), **_hzd(d, source),
+                      **robot,
                       **_slope(d, source), **_step_height(d, source)})
 
 
@@ -172,6 +180,29 @@ def _hzd(d: dict, source: str) -> dict:
                     "theta_minus": float(tr[1]), "degree": a.shape[1] - 1}}
 
 
+def _robot(d: dict, source: str) -> dict:
+    """``{"robot_record": {...}}`` from a chain robot's gait (its ``robot_json``: the
+    model-file record it was solved for; checked when the gait's robot is built)."""
+    if "robot_json" not in d:
+        return {}
+    try:
+        record = json.loads(str(d["robot_json"]))
+        if not (isinstance(record, dict) and isinstance(record.get("leg"), list)):
+            raise ValueError
+    except ValueError:
+        raise SpecError("robot_json is not a robot record (a model file's [robot] table)",
+                        source=source, key="robot_json") from None
+    return {"robot_record": record}
+
+
+def _width(record: dict | None) -> int:
+    """The coordinates of a gait's robot: a chain's links (legs twice, the torso), or the
+    five-link robot's 5."""
+    if record is None:
+        return 5
+    return 2 * len(record["leg"]) + (1 if record.get("torso") else 0)
+
+
 def _params(d: dict, source: str) -> dict:
     """``{"params": {...}}`` from the file's ``params_json`` (the model it was made with)."""
     if "params_json" not in d:
@@ -186,16 +217,17 @@ def _params(d: dict, source: str) -> dict:
     return {"params": params}
 
 
-#: Optional arrays and their shapes: (rows, columns); "n" = the samples, "f" = fine grid.
-_OPTIONAL = {"tau": ("n", 5), "K": ("n", None), "P": ("n", None), "V": ("n", None),
-             "foot": ("n", 2), "grf": ("n", 2), "t_fine": ("f", None), "q_fine": ("f", 5),
-             "dq_fine": ("f", 5), "ddq_fine": ("f", 5), "tau_fine": ("f", 5),
-             "V_fine": ("f", None), "grf_fine": ("f", 2), "hs_q": (5, None),
-             "hs_dq_minus": (5, None), "hs_dq_plus": (5, None), "hs_q_next": (5, None),
-             "hs_dq_next": (5, None), "hs_impulse": (2, None)}
+#: Optional arrays and their shapes: (rows, columns); "n" = the samples, "f" = fine grid,
+#: "w" = the robot's coordinates (the five-link robot's 5).
+_OPTIONAL = {"tau": ("n", "w"), "K": ("n", None), "P": ("n", None), "V": ("n", None),
+             "foot": ("n", 2), "grf": ("n", 2), "t_fine": ("f", None), "q_fine": ("f", "w"),
+             "dq_fine": ("f", "w"), "ddq_fine": ("f", "w"), "tau_fine": ("f", "w"),
+             "V_fine": ("f", None), "grf_fine": ("f", 2), "hs_q": ("w", None),
+             "hs_dq_minus": ("w", None), "hs_dq_plus": ("w", None), "hs_q_next": ("w", None),
+             "hs_dq_next": ("w", None), "hs_impulse": (2, None)}
 
 
-def _check_arrays(d: dict, n: int, source: str) -> None:
+def _check_arrays(d: dict, n: int, source: str, width: int = 5) -> None:
     """Every array gaitopt reads: shapes, finite values, time that does not run back."""
     if np.any(np.diff(d["t"]) < 0) or not d["t"][-1] > d["t"][0]:
         raise SpecError("time must not decrease and must end after it starts", source=source,
@@ -205,7 +237,8 @@ def _check_arrays(d: dict, n: int, source: str) -> None:
         if k not in d:
             continue
         a = d[k]
-        want_rows = {"n": n, "f": nf}.get(rows, rows)
+        want_rows = {"n": n, "f": nf, "w": width}.get(rows, rows)
+        cols = width if cols == "w" else cols
         shape = (want_rows,) if cols is None else (want_rows, cols)
         if want_rows is None or a.shape != shape:
             raise SpecError(f"shape {a.shape}, expected {shape}", source=source, key=k)

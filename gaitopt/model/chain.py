@@ -100,6 +100,8 @@ class ChainSpec:
             d["torso"] = vars(self.torso).copy()
         if self.knee_lock:
             d["knee_lock"] = True
+        if self.actuated:
+            d["actuated"] = list(self.actuated)
         return d
 
 

@@ -237,8 +237,9 @@ def as_reference_gait(model: ChainModel, gait: ChainGait, step_height: float = 0
     closed loop, the step map): q = θ (the chain's absolute angles), tau = B u (the
     generalised forces of the joint torques), the energies, the swing foot and the heel
     strike through the model's impact (eq. 2.46) and relabelling (eq. 2.47).  ``info``
-    carries the robot (``chain``: its :class:`~gaitopt.model.chain.ChainSpec`, motors as
-    the NLP had them), ``slope`` and ``step_height``."""
+    carries the robot (``robot_record``: its model-file record,
+    :meth:`~gaitopt.model.chain.ChainSpec.as_dict`, motors as the NLP had them; ``gait.npz``
+    keeps it), ``slope`` and ``step_height``."""
     _, B = joint_map(model)
     q, dq, ddq = gait.theta, gait.dtheta, gait.ddtheta
     V = np.array(model.energy(q.T, dq.T)).ravel()
@@ -252,5 +253,6 @@ def as_reference_gait(model: ChainModel, gait: ChainGait, step_height: float = 0
                       physical=ok, reason=why)
     return Gait(t=gait.t, q=q, dq=dq, ddq=ddq, tau=gait.u @ B.T, K=K, P=V - K, V=V,
                 foot=foot, heel_strike=heel, source="chain_nlp",
-                info={"chain": model.spec, "slope": model.slope, "step_height": step_height,
+                info={"robot_record": model.spec.as_dict(), "slope": model.slope,
+                      "step_height": step_height,
                       "ipopt_status": gait.status, "objective": gait.objective})
