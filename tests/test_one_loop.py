@@ -229,3 +229,70 @@ def test_optimize_simulate_and_stability_of_a_model_files_robot(tmp_path, capsys
     st = json.loads((f / "summary.json").read_text())
     assert st["stable"] and len(st["fixed_point"]) == 8 and "stance shank" in st["section"]
     capsys.readouterr()
+
+
+def test_the_chains_parametric_terms_are_its_model(kneed_walker, rng):
+    """dynamics_terms(θ, θ̇, p) at the robot's own parameters is its D, h, G, and at
+    uniformly scaled ones the scaled robot's (a second derivation against the first), on
+    a slope, to 1e-12."""
+    spec = kneed_walker[0].spec
+    m = ChainModel(spec, 0.05)
+    f, p = m.dynamics_terms_function(), m.parameter_vector()
+    n = m.n
+    assert len(p) == sum(m.parameter_groups) == 4 * n + 2
+    est = m.scaled(0.3, -0.2, 0.05, 0.1)
+    scale = np.r_[[1.3] * (n + 2), [0.8] * n, [1.05] * n, [1.1] * n]
+    th, dth = rng.uniform(-0.5, 0.5, n), rng.uniform(-1, 1, n)
+    for robot, params in ((m, p), (est, p * scale)):
+        D, h, G = (np.array(v) for v in f(th, dth, params))
+        np.testing.assert_allclose(D, np.array(robot.mass_matrix(th)), atol=1e-12)
+        np.testing.assert_allclose(h.ravel(), np.array(robot.bias(th, dth)).ravel(), atol=1e-12)
+        np.testing.assert_allclose(G.ravel(), np.array(robot.gravity(th)).ravel(), atol=1e-12)
+
+
+def test_a_study_walk_of_a_chain_robot_is_the_loop_with_that_estimate(kneed_walker):
+    """A robustness study's loop (the estimate a run-time input) walking a sample with
+    global errors e walks exactly what the ordinary loop with the robot scaled by e walks
+    (the estimate folded into its C); the sample's rows are sized by the robot."""
+    from gaitopt.control.spec import Sample
+    model, _, ref = kneed_walker
+    n, e = model.n, (0.2, 0.4, 0.05, 0.05)
+    spec = ControllerSpec(name="ctc", kind="ctc", lam=20.0)
+    settings = SimulationSettings(steps=3)
+    sample = Sample(errors=tuple((v,) * k for v, k in zip(e, model.parameter_groups)))
+    study = ClosedLoop(model, spec, ref, settings=settings, study=True).run_sample(sample)
+    plain = ClosedLoop(model, spec, ref, settings=settings, estimated=model.scaled(*e)).run()
+    assert study.steps_completed == plain.steps_completed == 3
+    np.testing.assert_allclose(study.q, plain.q, atol=1e-10)
+    five_link = Sample()                           # 5 errors a quantity: refused, named
+    with pytest.raises(SpecError, match="has \\[6, 4, 4, 4\\]") as exc:
+        ClosedLoop(model, spec, ref, settings=settings, study=True).run_sample(five_link)
+    assert exc.value.key == "sample.e_m"
+
+
+@pytest.mark.slow          # ~20 s with an empty compile cache: two study loops
+def test_robustness_of_a_model_files_robot(tmp_path, capsys):
+    """``gaitopt robustness`` on the kneed walker's gait (its problem file): the rows carry
+    one error per link and point mass (6 masses, 4 of the rest), every walk has an
+    outcome, and a worst walk's replay file walks to the same end under simulate."""
+    import csv
+    import json
+    from gaitopt.app.cli import main
+    out = tmp_path / "r"
+    assert main(["robustness", "ctc", "smc", "--gait", "kneed-walker-actuated", "--study",
+                 "study-thesis", "--set", "robustness.samples=6", "--workers", "1",
+                 "--out", str(out), "--quiet"]) == 0
+    rows = list(csv.DictReader((out / "samples.csv").open()))
+    assert len(rows) == 12 and "e_m_6" in rows[0] and "e_I_4" in rows[0]
+    assert "e_m_7" not in rows[0] and "e_I_5" not in rows[0]
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["controllers"]) == {"ctc", "smc"} and summary["walks"] == 12
+    replay = sorted((out / "worst").glob("ctc-*.toml"))[0]
+    index = int(replay.stem.split("sample")[1])
+    row = next(r for r in rows if r["controller"] == "ctc" and int(r["sample"]) == index)
+    assert main(["simulate", str(replay), "--gait", "kneed-walker-actuated", "--steps",
+                 "10", "--out", str(tmp_path / "s"), "--quiet"]) == 0
+    sim = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert sim["steps_completed"] == int(row["steps"])
+    assert sim["fell"] == (row["fell"] == "True")
+    capsys.readouterr()

@@ -31,6 +31,7 @@ from gaitopt.control.events import FALL_KINDS, fall_kind
 from gaitopt.control.spec import SAMPLE_QUANTITIES, ControllerSpec, Sample, Uncertainty
 from gaitopt.core.gait import Gait
 from gaitopt.model.biped import BipedModel
+from gaitopt.model.chain import ChainModel, ChainSpec
 from gaitopt.model.params import BipedParams
 
 Z95 = 1.959963984540054
@@ -43,7 +44,7 @@ class LoopRecipe:
 
     spec: ControllerSpec
     gait: Gait
-    params: BipedParams                 # the true robot
+    robot: "BipedParams | ChainSpec"    # the true robot: five-link parameters or a chain
     design: Uncertainty                 # what the controller (SMC's η) is designed for
     settings: SimulationSettings
     slope: float = 0.0                  # the ground's [rad]
@@ -53,9 +54,19 @@ class LoopRecipe:
         """A digest of the recipe (computed once: it pickles the gait)."""
         return hashlib.sha256(pickle.dumps(self)).hexdigest()[:16]
 
+    @property
+    def groups(self) -> tuple[int, ...]:
+        """The robot's entries per quantity of a sample's errors (m, I, l, d): five links,
+        or a chain's n links (and for m its hip and feet)."""
+        if isinstance(self.robot, BipedParams):
+            return (5, 5, 5, 5)
+        n = self.robot.n
+        return (n + 2, n, n, n)
+
     def build(self) -> ClosedLoop:
-        return ClosedLoop(BipedModel(self.params, self.slope), self.spec, self.gait, self.design,
-                          self.settings, study=True)
+        model = (BipedModel(self.robot, self.slope) if isinstance(self.robot, BipedParams)
+                 else ChainModel(self.robot, self.slope))
+        return ClosedLoop(model, self.spec, self.gait, self.design, self.settings, study=True)
 
 
 _LOOPS: dict[tuple[str, int], ClosedLoop] = {}   # built once per process and thread
@@ -89,11 +100,10 @@ OUTCOME_COLUMNS = ("fell", "reason", "steps", "error_mean", "error_rms", "error_
 
 def sample_columns(sample: Sample) -> dict[str, Any]:
     """The drawn quantities of a sample, as named columns."""
-    err = np.asarray(sample.errors, float)
     cols: dict[str, Any] = {"sample": sample.index}
-    for qi, name in enumerate(SAMPLE_QUANTITIES):
-        for link in range(5):
-            cols[f"{name}_{link + 1}"] = float(err[qi, link])
+    for name, row in zip(SAMPLE_QUANTITIES, sample.errors):
+        for link, e in enumerate(row):          # links 1..n (a chain's masses: hip, feet)
+            cols[f"{name}_{link + 1}"] = float(e)
     cols["error_size"] = sample.error_size
     p = sample.push
     cols.update(push_step=p.step if p else 0, push_time=p.time if p else 0.0,

@@ -298,14 +298,22 @@ def sample_seed(seed: int, index: int) -> np.random.SeedSequence:
     return np.random.SeedSequence([seed, index])
 
 
-def draw_sample(study: StudySpec, index: int, step_period: float) -> Sample:
-    """Sample ``index`` of the study; ``step_period`` is the reference's (push times)."""
+#: The five-link robot's entries per quantity (m, I, l, d of links 1..5).
+FIVE_LINK_GROUPS = (5, 5, 5, 5)
+
+
+def draw_sample(study: StudySpec, index: int, step_period: float,
+                groups: tuple[int, ...] = FIVE_LINK_GROUPS) -> Sample:
+    """Sample ``index`` of the study; ``step_period`` is the reference's (push times);
+    ``groups`` the robot's entries per quantity (its ``parameter_groups``: a chain's
+    masses count its hip and feet)."""
     ss = sample_seed(study.seed, index)
     rng = np.random.default_rng(ss)
     if study.model_errors == "global":
-        errors = tuple((d.draw(rng),) * 5 for d in study.errors)
+        errors = tuple((d.draw(rng),) * size for d, size in zip(study.errors, groups))
     else:
-        errors = tuple(tuple(d.draw(rng) for _ in range(5)) for d in study.errors)
+        errors = tuple(tuple(d.draw(rng) for _ in range(size))
+                       for d, size in zip(study.errors, groups))
     push = None
     pushed = rng.uniform() < study.push_probability
     when, size = rng.uniform(0.0, step_period), study.push_magnitude.draw(rng)
@@ -318,6 +326,7 @@ def draw_sample(study: StudySpec, index: int, step_period: float) -> Sample:
                   index=index)
 
 
-def draw_samples(study: StudySpec, step_period: float) -> list[Sample]:
-    """Every sample of the study, in order."""
-    return [draw_sample(study, i, step_period) for i in range(study.samples)]
+def draw_samples(study: StudySpec, step_period: float,
+                 groups: tuple[int, ...] = FIVE_LINK_GROUPS) -> list[Sample]:
+    """Every sample of the study, in order (``groups``: see :func:`draw_sample`)."""
+    return [draw_sample(study, i, step_period, groups) for i in range(study.samples)]

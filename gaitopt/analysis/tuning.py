@@ -40,12 +40,12 @@ CRITERION = ("fewest falls on the training samples (slips and lifts count), then
 def candidates(recipe: LoopRecipe, tuning: TuningSpec) -> list[Candidate]:
     """The gains one controller is tried with: computed torque over ``ctc_lambda``,
     sliding mode over ``smc_lambda`` × ``smc_eta`` (α its file's)."""
-    spec = recipe.spec
+    spec, n = recipe.spec, recipe.groups[1]          # η per coordinate
     if spec.kind == "ctc":
-        return [Candidate(recipe, (lam, spec.alpha, *(0.0,) * 5), f"{spec.name} λ={lam:g}")
+        return [Candidate(recipe, (lam, spec.alpha, *(0.0,) * n), f"{spec.name} λ={lam:g}")
                 for lam in tuning.ctc_lambda]
     if spec.kind == "smc":
-        return [Candidate(recipe, (lam, spec.alpha, *(eta,) * 5),
+        return [Candidate(recipe, (lam, spec.alpha, *(eta,) * n),
                           f"{spec.name} λ={lam:g} η={eta:g}")
                 for lam in tuning.smc_lambda for eta in tuning.smc_eta]
     raise SpecError(f"a fair comparison tunes computed torque (ctc) and sliding mode (smc), "
@@ -148,12 +148,14 @@ def fair_comparison(recipes: Sequence[LoopRecipe], study: StudySpec, step_period
         raise SpecError("the study has no [robustness.tuning] table", key="robustness.tuning")
     per = {r.spec.name: candidates(r, study.tuning) for r in recipes}
     every = [c for cs in per.values() for c in cs]
-    training = run_study(every, draw_samples(study.training(), step_period), study.steps,
+    groups = recipes[0].groups
+    training = run_study(every, draw_samples(study.training(), step_period, groups), study.steps,
                          batch=study.batch, workers=workers, scheduler=scheduler,
                          progress=progress)
     tuned = {n: choose(n, cs, training.rows) for n, cs in per.items()}
     chosen = [Candidate(r, tuned[r.spec.name].gains, r.spec.name) for r in recipes]
-    held = run_study(chosen, draw_samples(study, step_period), study.steps, batch=study.batch,
+    held = run_study(chosen, draw_samples(study, step_period, groups), study.steps,
+                     batch=study.batch,
                      workers=workers, scheduler=scheduler, progress=progress)
     _, stats, pairs = summarise(held.rows, [r.spec.name for r in recipes])
     return FairComparison(tuned, held.rows, stats, pairs, training, held)

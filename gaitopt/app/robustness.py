@@ -34,7 +34,8 @@ def recipes_for(specs: Sequence[ControllerSpec], gait: Gait, study: StudySpec,
                         "[controller] name", key="controller.name")
     model = gait_model(gait)
     settings = settings or SimulationSettings()
-    return [LoopRecipe(s, gait, model.params, s.uncertainty if study.design_case == "controller"
+    robot = model.params if hasattr(model, "params") else model.spec
+    return [LoopRecipe(s, gait, robot, s.uncertainty if study.design_case == "controller"
                        else Uncertainty.case(study.design_case), settings, model.slope)
             for s in specs]
 
@@ -107,7 +108,7 @@ def run_robustness(specs: Sequence[ControllerSpec], gait: Gait, study: StudySpec
     chosen."""
     out = Path(out)
     recipes = recipes_for(specs, gait, study, settings)
-    samples = draw_samples(study, gait.step_period)
+    samples = draw_samples(study, gait.step_period, recipes[0].groups)
     names = [r.spec.name for r in recipes]
     extra: dict = {}
     if study.tuning is not None:

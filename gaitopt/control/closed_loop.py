@@ -39,7 +39,7 @@ from gaitopt.control.stairs import Stairs
 from gaitopt.core import codegen
 from gaitopt.core.errors import SpecError
 from gaitopt.core.gait import Gait
-from gaitopt.model.biped import BipedModel, parameter_vector
+from gaitopt.model.biped import BipedModel
 from gaitopt.model.robot import Robot
 
 log = logging.getLogger(__name__)
@@ -116,8 +116,8 @@ class ClosedLoop:
 
     ``true_model`` is any :class:`~gaitopt.model.robot.Robot` (the thesis's five-link robot
     or a chain from a model file); computed torque and sliding mode need every coordinate
-    actuated, ``hzd_io`` the five-link robot; robustness studies (``study=True``) take the
-    five-link robot's estimates.  ``estimated`` replaces the controller's model (by default
+    actuated, ``hzd_io`` the five-link robot.  A robustness study's loop (``study=True``)
+    takes the estimate's link parameters at run time.  ``estimated`` replaces the controller's model (by default
     the true robot with the uncertainty's errors).
 
     The controller's gains enter the compiled loop as an input, so :meth:`run` can walk
@@ -153,8 +153,7 @@ class ClosedLoop:
         check_sampling(spec, self.sampling_margin)
         self.gains = gain_vector(spec, self.eta, n)
         self.study = study
-        self.estimate = (parameter_vector(self.estimated.params)
-                         if isinstance(self.estimated, BipedModel) else np.zeros(0))
+        self.estimate = self.estimated.parameter_vector()
         self.law = parametric_law(spec.kind, self.estimated, spec.torque_limit,
                                   runtime_model=study, hzd=gait.info.get("hzd"))
         self.reference = reference_function(gait)
@@ -193,8 +192,8 @@ class ClosedLoop:
         ``gains`` (λ, α, η_0..η_4) replace the controller's for this run; ``chunked =
         False`` calls the generated C once per control period (the same arithmetic).
 
-        A study loop (``study=True``) also takes ``estimate`` (the estimated model's 20
-        link parameters, default the controller's own), ``noise`` (one row of 2n per
+        A study loop (``study=True``) also takes ``estimate`` (the estimated robot's
+        link parameters, ``parameter_vector()``, default the controller's own), ``noise`` (one row of 2n per
         control period, added to what the controller measures; rows past the end count as
         zero) and ``push``."""
         s, Tf, T_ref = self.settings, self.spec.control_period, self.gait.step_period
@@ -345,9 +344,15 @@ class ClosedLoop:
         """Walk one robustness sample (a study loop only): the estimate from the sample's
         per-link errors on the *true* parameters, its measurement noise and its push."""
         steps = self.settings.steps if steps is None else steps
-        return self.run(steps, gains, estimate=sample.estimate(
-            parameter_vector(self.model.params)), noise=sample.noise(
-                self.max_periods(steps) + self.settings.chunk), push=sample.push)
+        sizes = tuple(len(row) for row in sample.errors)
+        if sizes != tuple(self.model.parameter_groups):
+            raise SpecError(f"the sample's errors have {list(sizes)} entries for m, I, l, d; "
+                            f"{self.model.name} has {list(self.model.parameter_groups)} "
+                            "(links stance foot to swing foot; a chain's masses add its hip "
+                            "and feet)", source=self.spec.source or None, key="sample.e_m")
+        return self.run(steps, gains, estimate=sample.estimate(self.model.parameter_vector()),
+                        noise=sample.noise(self.max_periods(steps) + self.settings.chunk,
+                                           self.n), push=sample.push)
 
     def _extras(self, j: int, periods: int = 1) -> tuple:
         """The study inputs (model, noise) for ``periods`` periods from period ``j``."""

@@ -27,7 +27,6 @@ from gaitopt.control.spec import ControllerSpec
 from gaitopt.core.gait import Gait
 from gaitopt.core.errors import SpecError
 from gaitopt.hzd.virtual_constraints import virtual_constraints
-from gaitopt.model.biped import BipedModel, dynamics_terms_function
 from gaitopt.model.robot import Robot
 
 # ------------------------------------------------------------------ laws
@@ -80,10 +79,10 @@ def parametric_law(kind: str, estimated: Robot, torque_limit: float = float("inf
         virtual constraints (``hzd``: its alpha, theta_plus, theta_minus, degree) on the
         estimated model, τ0 = 0 (:mod:`gaitopt.hzd.virtual_constraints`).
 
-    With ``runtime_model`` the estimated model's 20 link parameters are a last input
-    ``model`` as well (:func:`gaitopt.model.biped.parameter_vector` order; g stays the
-    estimated model's): one compiled law then serves every estimate of a robustness study
-    (the five-link robot's).
+    With ``runtime_model`` the estimated robot's link parameters are a last input
+    ``model`` as well (its ``parameter_vector()`` order: the five-link robot's 20; g stays
+    the estimated model's): one compiled law then serves every estimate of a robustness
+    study.
 
     Any robot of n coordinates (``estimated.n``) takes CTC and SMC: q, dq, z, the
     reference and tau have n rows, the gains 2 + n.
@@ -92,10 +91,6 @@ def parametric_law(kind: str, estimated: Robot, torque_limit: float = float("inf
     q, dq, z = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("z", n)
     qd, dqd, ddqd = ca.SX.sym("q_d", n), ca.SX.sym("dq_d", n), ca.SX.sym("ddq_d", n)
     gains = ca.SX.sym("gains", len(gain_names(n)))
-    if runtime_model and not isinstance(estimated, BipedModel):
-        raise SpecError(f"robustness studies take the five-link robot's estimates only; "
-                        f"{estimated.name} walks under simulate and stability",
-                        key="robot.file")
     if kind == "hzd_io":
         if runtime_model:
             raise SpecError(HZD_NOT_IN_STUDIES, key="controller.kind")
@@ -111,8 +106,8 @@ def parametric_law(kind: str, estimated: Robot, torque_limit: float = float("inf
     e, de = q - qd, dq - dqd
     extra, extra_names = [], []
     if runtime_model:
-        pv = ca.SX.sym("model", 20)
-        D, h, G = dynamics_terms_function(estimated.params.g, estimated.slope)(q, dq, pv)
+        pv = ca.SX.sym("model", len(estimated.parameter_vector()))
+        D, h, G = estimated.dynamics_terms_function()(q, dq, pv)
         extra, extra_names = [pv], ["model"]
     else:
         D, h, G = estimated.mass_matrix(q), estimated.bias(q, dq), estimated.gravity(q)

@@ -76,7 +76,9 @@ class Sample:
 
     Attributes:
         errors: per-link relative errors of the estimated model, rows e_m, e_I, e_l, e_d,
-            columns links 1..5: m̂ = m (1 + e_m), ... (the per-link form of §4.3).
+            one entry per link (the five-link robot: links 1..5; a chain: its links
+            stance foot to swing foot, and for m also its hip and feet point masses):
+            m̂ = m (1 + e_m), ... (the per-link form of §4.3).
         push: a push on the torso, or None.
         noise_seed: seed of the measurement noise (NumPy's default generator).
         noise_q_std, noise_dq_std: standard deviation of the white noise added to the
@@ -92,22 +94,23 @@ class Sample:
     index: int = -1
 
     def estimate(self, true_vector: np.ndarray) -> np.ndarray:
-        """The estimated model's 20 link parameters from the true ones (m, I, l, d of
-        links 1..5)."""
-        return np.asarray(true_vector, float) * (1.0 + np.asarray(self.errors, float).ravel())
+        """The estimated robot's link parameters from the true ones (its
+        ``parameter_vector()``: m, I, l, d, row by row)."""
+        flat = np.concatenate([np.asarray(row, float) for row in self.errors])
+        return np.asarray(true_vector, float) * (1.0 + flat)
 
-    def noise(self, rows: int) -> np.ndarray | None:
-        """``rows`` rows of measurement noise (q: 5, dq: 5), the same prefix for any
-        ``rows``; None without noise."""
+    def noise(self, rows: int, n: int = 5) -> np.ndarray | None:
+        """``rows`` rows of measurement noise (q: n, dq: n, for a robot of n coordinates),
+        the same prefix for any ``rows``; None without noise."""
         if self.noise_q_std == 0 and self.noise_dq_std == 0:
             return None
-        white = np.random.default_rng(self.noise_seed).standard_normal((rows, 10))
-        return white * np.r_[[self.noise_q_std] * 5, [self.noise_dq_std] * 5]
+        white = np.random.default_rng(self.noise_seed).standard_normal((rows, 2 * n))
+        return white * np.r_[[self.noise_q_std] * n, [self.noise_dq_std] * n]
 
     @property
     def error_size(self) -> float:
         """The largest |relative error| of the estimate."""
-        return float(np.abs(np.asarray(self.errors, float)).max())
+        return float(max(np.abs(np.asarray(row, float)).max() for row in self.errors))
 
     def as_table(self) -> dict[str, Any]:
         """The ``[sample]`` table of a controller file."""
@@ -127,11 +130,20 @@ def parse_sample(t: Table) -> Sample:
     """A controller file's ``[sample]`` table (see controllers/README.md)."""
     errors = []
     for k in SAMPLE_QUANTITIES:
-        row = t.vector(k, 5, (0.0,) * 5)
+        row = t.numbers(k, (0.0,) * 5, longest=40)   # the loop checks them per robot
         if min(row) <= -1:
             raise SpecError("relative errors must be > -1 (the estimate stays positive)",
                             key=t.key(k))
         errors.append(row)
+    links = len(errors[1])
+    if len(errors[2]) != links or len(errors[3]) != links or len(errors[0]) not in (
+            links, links + 2):
+        bad = next(k for k, row in zip(SAMPLE_QUANTITIES, errors)
+                   if len(row) != (len(errors[0]) if k == "e_m" else links)) \
+            if len(errors[0]) in (links, links + 2) else "e_m"
+        raise SpecError("one error per link in every row (the five-link robot: 5 each; a "
+                        "chain of n links: n each, and n + 2 masses with its hip and feet)",
+                        key=t.key(bad))
     push = None
     if any(t.has(k) for k in ("push_step", "push_time", "push_impulse")):
         push = Push(step=t.integer("push_step", 1, minimum=1),

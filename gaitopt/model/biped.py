@@ -208,6 +208,18 @@ class BipedModel:
         """What identifies this robot's dynamics (for caches of estimates)."""
         return ("five-link", self.params, self.slope)
 
+    #: How many entries each quantity (m, I, l, d) of :meth:`parameter_vector` has.
+    parameter_groups = (5, 5, 5, 5)
+
+    def parameter_vector(self) -> np.ndarray:
+        """m, I, l, d of links 1..5 (:func:`parameter_vector`)."""
+        return parameter_vector(self.params)
+
+    def dynamics_terms_function(self) -> ca.Function:
+        """``dynamics_terms(q, dq, params) -> (D, h, G)`` with :meth:`parameter_vector` as
+        an input (:func:`dynamics_terms_function`)."""
+        return dynamics_terms_function(self.params.g, self.slope)
+
     @property
     def leg_length(self) -> float:
         return self.params.leg_length

@@ -354,6 +354,44 @@ class ChainModel:
         return ("chain", self.spec, self.slope)
 
     @property
+    def parameter_groups(self) -> tuple[int, int, int, int]:
+        """How many entries each quantity of :meth:`parameter_vector` has: masses (the n
+        links, the hip's point mass, the feet's), inertias, lengths and COM distances (the
+        n links each)."""
+        return (self.n + 2, self.n, self.n, self.n)
+
+    def parameter_vector(self) -> np.ndarray:
+        """The link parameters a robustness study perturbs: m of the n links (stance foot
+        to swing foot), the hip's and the feet's point masses, then I, l and c of the n
+        links."""
+        links = self.spec.links
+        return np.r_[[k.m for k in links], self.spec.hip_mass, self.spec.foot_mass,
+                     [k.I for k in links], [k.l for k in links], [k.c for k in links]
+                     ].astype(float)
+
+    def dynamics_terms_function(self) -> ca.Function:
+        """``dynamics_terms(theta, dtheta, params) -> (D, h, G)`` with
+        :meth:`parameter_vector` as an input (g and the slope this robot's): the same
+        derivation as the model's own D, h, G, for numeric ``params`` equal to them
+        (tested); one compiled law then serves every estimate of a study."""
+        n, k = self.n, len(self.spec.leg)
+        th, dth, pv = ca.SX.sym("theta", n), ca.SX.sym("dtheta", n), ca.SX.sym("params",
+                                                                               4 * n + 2)
+        m, I = pv[:n + 2], pv[n + 2:2 * n + 2]
+        lc = [(pv[2 * n + 2 + i], pv[3 * n + 2 + i]) for i in range(n)]
+        torso = lc[k] if self.spec.torso else None
+        swing = lc[n - k:]
+        pts, coms = chain_geometry(th, lc[:k], torso, swing)
+        coms = list(coms) + [pts[k], pts[-1], ca.SX.zeros(2)]   # hip, swing foot, stance foot
+        masses = _Masses(tuple(m[i] for i in range(n + 1)) + (m[n + 1], m[n + 1]),
+                         tuple(I[i] for i in range(n)), self.spec.g)
+        K = kinetic_energy(coms, th, dth, dth, masses)
+        P = potential_energy(coms, masses, self.slope)
+        D, h, G = lagrangian_terms(K, P, th, dth)
+        return ca.Function("chain_dynamics_terms", [th, dth, pv], [D, h, G],
+                           ["theta", "dtheta", "params"], ["D", "h", "G"])
+
+    @property
     def leg_length(self) -> float:
         return self.spec.leg_length
 
