@@ -256,7 +256,7 @@ def test_a_study_walk_of_a_chain_robot_is_the_loop_with_that_estimate(kneed_walk
     (the estimate folded into its C); the sample's rows are sized by the robot."""
     from gaitopt.control.spec import Sample
     model, _, ref = kneed_walker
-    n, e = model.n, (0.2, 0.4, 0.05, 0.05)
+    e = (0.2, 0.4, 0.05, 0.05)
     spec = ControllerSpec(name="ctc", kind="ctc", lam=20.0)
     settings = SimulationSettings(steps=3)
     sample = Sample(errors=tuple((v,) * k for v, k in zip(e, model.parameter_groups)))
