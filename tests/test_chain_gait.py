@@ -4,6 +4,7 @@ solved gaits' periodicity through the chain model's own impact map (not the NLP'
 
 Tolerances: the trapezoidal gait converges to the passive cycle as O(h²): at N = 80 the
 step time within 2e-4 s and the hip torque below 5e-3 N m of the passive (zero) torque.
+The chain gaits are solved by the one gait NLP (Hermite-Simpson by default).
 """
 from pathlib import Path
 
@@ -11,8 +12,8 @@ import numpy as np
 import pytest
 
 from gaitopt.analysis.passive import PassiveStepMap
-from gaitopt.model.chain import ChainModel, load_chain
-from gaitopt.nlp.chain_gait import ChainGaitSpec, joint_map, knee_points, solve_chain_gait
+from gaitopt.model.chain import ChainModel, joint_map, load_chain
+from gaitopt.nlp.chain_gait import ChainGaitSpec, solve_chain_gait
 
 ROOT = Path(__file__).resolve().parent.parent
 SLOPE3 = 0.05235987755982989
@@ -36,7 +37,8 @@ def test_compass_gait_nlp_converges_to_the_passive_limit_cycle():
     step time and rates to those of the limit cycle found by Newton on the step map."""
     model = _robot("compass-gait", SLOPE3)
     lc = PassiveStepMap(model).limit_cycle(np.array([-0.27, -0.27, 1.09, -0.38]), 0.73)
-    spec = dict(step_length=lc.step_length, ground=False, period_min=0.5, period_max=1.0)
+    spec = dict(step_length=lc.step_length, ground=False, period_min=0.5, period_max=1.0,
+                scheme="trapezoidal")
     g40 = solve_chain_gait(model, ChainGaitSpec(intervals=40, **spec))
     g80 = solve_chain_gait(model, ChainGaitSpec(intervals=80, **spec))
     assert g80.success
@@ -79,10 +81,11 @@ def test_powered_gaits_on_flat_ground_and_a_slope(robot, length):
         _periodic_by_the_impact_map(model, g)
         _work_equals_energy_change(model, g)
         if robot == "kneed-walker":
-            for th in g.theta:                     # knees in front of the foot-hip line
+            k = len(model.spec.leg)                # knees in front of the foot-hip line
+            for th in g.theta:
                 P = np.array(model.joint_points(th))
-                for b, k, t in knee_points(model):
-                    a, c = P[:, t] - P[:, b], P[:, k] - P[:, b]
+                for b, kn, t in ((0, 1, k), (model.n, model.n - 1, k)):
+                    a, c = P[:, t] - P[:, b], P[:, kn] - P[:, b]
                     assert a[0] * c[1] - a[1] * c[0] <= 1e-7
             feet = np.array([np.array(model.joint_points(th))[1, -1] for th in g.theta])
             s = np.linspace(0, 1, len(feet))

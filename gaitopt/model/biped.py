@@ -195,6 +195,12 @@ class BipedModel:
         self.joint_names = ("stance ankle", "stance knee", "stance hip", "swing hip",
                             "swing knee")
         self.input_matrix = np.eye(5)[:, [j for j, on in enumerate(self.actuated) if on]]
+        self.joint_matrix = np.eye(5)              # joint torques are the generalised forces
+        self.g = self.params.g
+        self.knee_matrix = np.eye(5)[[1, 4]]       # the knees q1, q4
+        x, dx = ca.SX.sym("q", 5), ca.SX.sym("dq", 5)
+        self.joint_velocity = ca.Function("joint_velocity", [x, dx], [dx], ["q", "dq"],
+                                          ["dphi"])
 
     def scaled(self, e_m: float = 0.0, e_I: float = 0.0, e_l: float = 0.0,
                e_d: float = 0.0) -> "BipedModel":

@@ -153,6 +153,20 @@ def parse_chain(data: Mapping[str, Any], source: str = "<robot>") -> ChainSpec:
         raise exc.with_source(source) from None
 
 
+def _knee_matrix(spec: ChainSpec) -> np.ndarray:
+    """Rows K with K θ the knees' flexion angles (joints inside a leg), ≥ 0 when the knee is
+    bent forward: θ_i − θ_(i+1) for consecutive links of one leg in the chain's order (a
+    stance link leans forward more than the one above it; a swing link less than the one
+    below it, hip first).  The thesis chain's rows are q1 and q4 (eq. 2.16's N)."""
+    k, n = len(spec.leg), spec.n
+    rows = []
+    for i in list(range(k - 1)) + list(range(n - k, n - 1)):
+        r = np.zeros(n)
+        r[i], r[i + 1] = 1.0, -1.0
+        rows.append(r)
+    return np.array(rows).reshape(-1, n)
+
+
 def joint_map(model: ChainModel) -> tuple[ca.Function, np.ndarray]:
     """The joints' relative angles φ(θ) (ankle: the stance link's absolute ccw angle; then
     link k+1's minus link k's) and B = (∂φ/∂θ)ᵀ, which maps joint torques to generalised
@@ -311,6 +325,17 @@ class ChainModel:
             setattr(self, name, ca.Function(f"chain_{name}", [thm, dthm],
                                             [dth_plus, F, v_old], ["theta", "dtheta_minus"],
                                             ["dtheta_plus", "F", "old_stance_foot_v"]))
+        # the same impact as equations, for the gait NLP: K (θ̇⁺, base rate, F) = rhs
+        dxa_p, Fv = ca.SX.sym("dtheta_a_plus", n + 2), ca.SX.sym("F", 2)
+        K_s, r_s = kkt_f(th, dth)
+        self.impact_residual = ca.Function(
+            "chain_impact_residual", [th, dth, dxa_p, Fv],
+            [ca.mtimes(K_s, ca.vertcat(dxa_p, Fv)) - r_s],
+            ["theta", "dtheta_minus", "dtheta_a_plus", "F"], ["r"])
+        self.kinetic_energy = ca.Function("chain_kinetic_energy", [th, dth], [K],
+                                          ["theta", "dtheta"], ["K"])
+        self.potential_energy = ca.Function("chain_potential_energy", [th], [P], ["theta"],
+                                            ["P"])
         R = ca.DM(self.relabel_matrix())
         self.relabel = ca.Function("chain_relabel", [th, dth],
                                    [ca.mtimes(R, th), ca.mtimes(R, dth)], ["theta", "dtheta"],
@@ -335,6 +360,20 @@ class ChainModel:
         self.actuated = spec.actuated or (False,) + (True,) * (self.n - 1)
         _, B = joint_map(self)
         self.input_matrix = B[:, [k for k, on in enumerate(self.actuated) if on]]
+        self.joint_matrix = B                      # every joint's torque (motor or not)
+        # the coordinates are the links' absolute angles: θ = M x, x = N θ, both I
+        self.M = self.N = np.eye(self.n)
+        self.R = self.relabel_matrix()
+        self.g = spec.g
+        self.knee_matrix = _knee_matrix(spec)
+        x, dx, ddx, u = (ca.SX.sym(k, self.n) for k in ("theta", "dtheta", "ddtheta", "u"))
+        Bd = ca.DM(B)
+        self.dynamics_residual = ca.Function(
+            "chain_dynamics_residual", [x, dx, ddx, u],
+            [ca.mtimes(self.mass_matrix(x), ddx) + self.bias(x, dx) + self.gravity(x)
+             - ca.mtimes(Bd, u)], ["theta", "dtheta", "ddtheta", "u"], ["r"])
+        self.joint_velocity = ca.Function("chain_joint_velocity", [x, dx],
+                                          [ca.mtimes(Bd.T, dx)], ["theta", "dtheta"], ["dphi"])
 
     def scaled(self, e_m: float = 0.0, e_I: float = 0.0, e_l: float = 0.0,
                e_d: float = 0.0) -> "ChainModel":

@@ -8,14 +8,15 @@ form), or the ``degree`` Legendre / Radau roots of ``casadi.collocation_points``
 (for Radau the last one is at the interval end and duplicates the next node; a
 continuity constraint ties them).
 
-Decision vector (the only place that defines it)::
+Decision vector (the only place that defines it), for a robot of n coordinates (the
+five-link robot: n = 5)::
 
-    w = [ T,  dθ_a+ (7),  F (2),  q(p0), dq(p0), ddq(p0), tau(p0),  q(p1), ...,  tau(p_{M-1}),
-          s(p0), ..., s(p_{M-1}),  c (n_params) ]
+    w = [ T,  dθ_a+ (n + 2),  F (2),  q(p0), dq(p0), ddq(p0), tau(p0),  q(p1), ...,
+          tau(p_{M-1}),  s(p0), ..., s(p_{M-1}),  c (n_params) ]
 
-i.e. ``w[0] = T``; then the heel-strike impact variables — the 7 flight-model velocities
-just after impact (θ̇1..θ̇5, ẋ_b, ẏ_b) and the impulse F at the new stance foot; then 20
-numbers per point in time order; then, only if ``n_slack`` > 0, ``n_slack`` slack
+i.e. ``w[0] = T``; then the heel-strike impact variables — the n + 2 flight-model
+velocities just after impact (θ̇1..θ̇n, ẋ_b, ẏ_b) and the impulse F at the new stance
+foot; then 4 n numbers per point in time order (tau: the joint torques); then, only if ``n_slack`` > 0, ``n_slack`` slack
 variables per point in time order (epigraph variables s >= max(x, 0) that make objectives
 such as the positive energy input smooth and exact); then ``n_params`` parameters of the
 whole step (the Bezier coefficients of the HZD kind).  Use :meth:`pack` and
@@ -36,8 +37,8 @@ import numpy as np
 from gaitopt.core.errors import SpecError
 
 SCHEMES = ("hermite_simpson", "trapezoidal", "legendre", "radau")
-NVAR = 20      # q, dq, ddq, tau
-NEXTRA = 9     # impact: dθ_a+ (7), F (2)
+NVAR = 20      # q, dq, ddq, tau of the five-link robot (4 n for n coordinates)
+NEXTRA = 9     # its impact: dθ_a+ (7 = n + 2), F (2)
 T_INDEX = 0    # the step period's place in w
 
 
@@ -70,6 +71,8 @@ class CollocationLayout:
         degree: collocation degree (Legendre / Radau only).
         n_slack: slack variables per point (0: none).
         n_params: parameters of the whole step at the end of w (0: none).
+        n_coordinates: the robot's coordinates n (the five-link robot's 5): every point
+            has 4 n variables, the impact n + 2 velocities and 2 impulses.
     """
 
     n_intervals: int
@@ -77,6 +80,17 @@ class CollocationLayout:
     degree: int = 3
     n_slack: int = 0
     n_params: int = 0
+    n_coordinates: int = 5
+
+    @property
+    def nvar(self) -> int:
+        """Variables per point: q, dq, ddq, tau (n each)."""
+        return 4 * self.n_coordinates
+
+    @property
+    def nextra(self) -> int:
+        """The impact's variables after T: n + 2 velocities, 2 impulses."""
+        return self.n_coordinates + 4
 
     def __post_init__(self) -> None:
         if self.scheme not in SCHEMES:
@@ -107,7 +121,7 @@ class CollocationLayout:
 
     @property
     def n_w(self) -> int:
-        return 1 + NEXTRA + (NVAR + self.n_slack) * self.n_points + self.n_params
+        return 1 + self.nextra + (self.nvar + self.n_slack) * self.n_points + self.n_params
 
     def node_index(self, k: int) -> int:
         """Point index of node k (0..N)."""
@@ -127,11 +141,13 @@ class CollocationLayout:
     # ----------------------------------------------------------- pack / unpack
     def pack(self, T, q, dq, ddq, tau, impact_velocity=None, impulse=None,
              slack=None, params=None) -> np.ndarray:
-        """w from T, (M, 5) arrays in point order, the impact variables, the (M, n_slack)
+        """w from T, (M, n) arrays in point order, the impact variables, the (M, n_slack)
         slacks and the step's parameters (zeros if None)."""
-        blocks = np.concatenate([np.asarray(a, float).reshape(self.n_points, 5)
+        n = self.n_coordinates
+        blocks = np.concatenate([np.asarray(a, float).reshape(self.n_points, n)
                                  for a in (q, dq, ddq, tau)], axis=1)
-        iv = np.zeros(7) if impact_velocity is None else np.asarray(impact_velocity, float)
+        iv = (np.zeros(n + 2) if impact_velocity is None
+              else np.asarray(impact_velocity, float))
         F = np.zeros(2) if impulse is None else np.asarray(impulse, float)
         S = (np.zeros(self.n_slack * self.n_points) if slack is None
              else np.asarray(slack, float).reshape(self.n_points, self.n_slack).ravel())
@@ -142,27 +158,30 @@ class CollocationLayout:
         return np.r_[float(T), iv, F, blocks.ravel(), S, c]
 
     def unpack(self, w):
-        """Numeric w -> dict(T, impact_velocity, impulse, q, dq, ddq, tau, slack) with (M, 5)
-        and (M, n_slack) arrays; symbolic w (SX/MX) -> the same, transposed (5 x M)."""
-        M, e = self.n_points, 1 + NEXTRA
-        e2 = e + NVAR * M
+        """Numeric w -> dict(T, impact_velocity, impulse, q, dq, ddq, tau, slack) with (M, n)
+        and (M, n_slack) arrays; symbolic w (SX/MX) -> the same, transposed (n x M)."""
+        M, e, n = self.n_points, 1 + self.nextra, self.n_coordinates
+        e2 = e + self.nvar * M
         e3 = e2 + self.n_slack * M
+        iv, F = slice(1, n + 3), slice(n + 3, n + 5)
         if isinstance(w, (ca.SX, ca.MX)):
-            V = ca.reshape(w[e:e2], NVAR, M)
-            return {"T": w[0], "impact_velocity": w[1:8], "impulse": w[8:10],
-                    "q": V[0:5, :], "dq": V[5:10, :], "ddq": V[10:15, :], "tau": V[15:20, :],
+            V = ca.reshape(w[e:e2], self.nvar, M)
+            return {"T": w[0], "impact_velocity": w[iv], "impulse": w[F],
+                    "q": V[0:n, :], "dq": V[n:2 * n, :], "ddq": V[2 * n:3 * n, :],
+                    "tau": V[3 * n:4 * n, :],
                     "slack": ca.reshape(w[e2:e3], self.n_slack, M),
                     "params": w[e3:e3 + self.n_params]}
         w = np.asarray(w, float).ravel()
-        V = w[e:e2].reshape(M, NVAR)
-        return {"T": float(w[0]), "impact_velocity": w[1:8], "impulse": w[8:10],
-                "q": V[:, 0:5], "dq": V[:, 5:10], "ddq": V[:, 10:15], "tau": V[:, 15:20],
+        V = w[e:e2].reshape(M, self.nvar)
+        return {"T": float(w[0]), "impact_velocity": w[iv], "impulse": w[F],
+                "q": V[:, 0:n], "dq": V[:, n:2 * n], "ddq": V[:, 2 * n:3 * n],
+                "tau": V[:, 3 * n:4 * n],
                 "slack": w[e2:e3].reshape(M, self.n_slack),
                 "params": w[e3:e3 + self.n_params]}
 
     # ------------------------------------------------------------- equations
     def collocation_equations(self, T, X, F) -> list:
-        """Kinematic collocation equations: X = (q; dq) and F = (dq; ddq), 10 x M symbolic.
+        """Kinematic collocation equations: X = (q; dq) and F = (dq; ddq), 2n x M symbolic.
 
         Returns a list of expressions that must vanish."""
         N = self.n_intervals
@@ -190,14 +209,16 @@ class CollocationLayout:
                 eqs.append(deriv - h * F[:, pts[r]])
             eqs.append(X[:, idx[-1]] - sum(Lend[j] * X[:, pts[j]] for j in range(d + 1)))
             # ddq at the start node: derivative of the dq polynomial (node is not a root)
-            eqs.append(sum(C[j, 0] * X[5:10, pts[j]] for j in range(d + 1)) - h * F[5:10, pts[0]])
+            n = self.n_coordinates
+            eqs.append(sum(C[j, 0] * X[n:2 * n, pts[j]] for j in range(d + 1))
+                       - h * F[n:2 * n, pts[0]])
             if k == N - 1:
-                eqs.append(sum(Dend[j] * X[5:10, pts[j]] for j in range(d + 1))
-                           - h * F[5:10, idx[-1]])
+                eqs.append(sum(Dend[j] * X[n:2 * n, pts[j]] for j in range(d + 1))
+                           - h * F[n:2 * n, idx[-1]])
         return eqs
 
     def state_between(self, T, X, F, s: float):
-        """Symbolic state (10 x N) at local time ``s`` in (0, 1) of every interval, from the
+        """Symbolic state (2n x N) at local time ``s`` in (0, 1) of every interval, from the
         scheme's interpolating polynomial (linear in the variables)."""
         N = self.n_intervals
         h = T / N
@@ -242,8 +263,8 @@ class CollocationLayout:
         """States, accelerations and torques between the points, from the scheme's own
         interpolating polynomials, on a grid ``refine`` times finer than the mesh.
 
-        ``vals`` is :meth:`unpack`'s numeric output.  Returns t (n,), q, dq, ddq, tau
-        (n, 5); ddq is the time derivative of the dq interpolant."""
+        ``vals`` is :meth:`unpack`'s numeric output.  Returns t (k,), q, dq, ddq, tau
+        (k, n); ddq is the time derivative of the dq interpolant."""
         N = self.n_intervals
         h = T / N
         q, dq, ddq, tau = vals["q"], vals["dq"], vals["ddq"], vals["tau"]

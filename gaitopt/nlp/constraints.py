@@ -18,23 +18,26 @@ from typing import Any, Callable
 import casadi as ca
 import numpy as np
 
-from gaitopt.model.biped import BipedModel
-from gaitopt.nlp.collocation import NVAR, CollocationLayout
+from gaitopt.model.robot import Robot
+from gaitopt.nlp.collocation import CollocationLayout
 from gaitopt.nlp.spec import NLPSpec
 
 #: (name, expression, lower bound, upper bound) of one constraint group.
 Group = tuple[str, Any, Any, Any]
 
 
-def point_outputs(model: BipedModel, z: ca.SX) -> dict[str, ca.SX]:
-    """What is evaluated at every mesh point from z = (q, dq, ddq, tau): the dynamics
-    residual D ddq + h + G - tau (eq. 2.19), the swing foot (eq. 2.1), the stance-foot
-    force, the joint powers tau_j dq_j, |tau|², and the torso COM's x and its rate (S2,
-    S4 of eqs. 3.2, 3.4)."""
-    q, dq, ddq, tau = z[0:5], z[5:10], z[10:15], z[15:20]
+def point_outputs(model: Robot, z: ca.SX) -> dict[str, ca.SX]:
+    """What is evaluated at every mesh point from z = (q, dq, ddq, tau), tau the joint
+    torques (the five-link robot's are its generalised forces): the dynamics residual
+    D ddq + h + G - B tau (eq. 2.19), the swing foot (eq. 2.1), the stance-foot force, the
+    joint powers tau_j φ̇_j (φ̇ the joints' rates), |tau|², and the torso COM's x and its
+    rate (S2, S4 of eqs. 3.2, 3.4)."""
+    n = model.n
+    q, dq, ddq, tau = z[0:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:4 * n]
     xc3 = model.torso_com(q)[0]
     return {"dyn": model.dynamics_residual(q, dq, ddq, tau), "foot": model.swing_foot(q),
-            "grf": model.stance_force(q, dq, ddq), "joint_power": tau * dq,
+            "grf": model.stance_force(q, dq, ddq),
+            "joint_power": tau * model.joint_velocity(q, dq),
             "tau_sq": ca.sumsqr(tau), "xc3": xc3, "vc3": ca.jtimes(xc3, q, dq)}
 
 
@@ -56,7 +59,7 @@ class Transcription:
             are the layout's step parameters.
     """
 
-    model: BipedModel
+    model: Robot
     spec: NLPSpec
     kind: str
     design: Any
@@ -75,7 +78,7 @@ class Transcription:
     @classmethod
     def build(cls, model, spec, kind, design, layout, point: ca.Function, w, p,
               slack_energy: bool, slack_joints: bool, vc=None) -> "Transcription":
-        names = point_outputs(model, ca.SX.sym("z", NVAR))
+        names = point_outputs(model, ca.SX.sym("z", layout.nvar))
         Y = ca.MX.sym("Y", point.size1_out(0), layout.n_points)
         rows, r0 = {}, 0
         for name, e in names.items():
@@ -99,8 +102,8 @@ class Transcription:
 
     @property
     def dq_plus(self):
-        """Post-impact joint rates, q̇⁺ = N θ̇⁺ (eq. 2.46's first five rows)."""
-        return ca.mtimes(ca.DM(self.model.N), self.v["impact_velocity"][:5])
+        """Post-impact rates, q̇⁺ = N θ̇⁺ (eq. 2.46's first n rows; a chain's N = I)."""
+        return ca.mtimes(ca.DM(self.model.N), self.v["impact_velocity"][:self.model.n])
 
 
 # ------------------------------------------------------------------- groups
@@ -153,7 +156,9 @@ def targets(t: Transcription) -> list[Group]:
 
 def clearance(t: Transcription) -> list[Group]:
     """Swing foot above 4 c s (1 - s) at the inner points (through the bounds, so one
-    compiled NLP serves every profile)."""
+    compiled NLP serves every profile); none with ``foot_above_ground`` false."""
+    if not t.spec.foot_above_ground:
+        return []
     frac = t.layout.point_fractions()
     profile = 4 * t.spec.clearance * frac * (1 - frac) + stair_ground(frac, t.spec.step_height)
     inner = slice(1, t.layout.n_points - 1)
@@ -193,7 +198,8 @@ def impact_admissible(t: Transcription) -> list[Group]:
     lifting off."""
     if not t.spec.impact_constraints:
         return []
-    F, mu, v_old = t.v["impulse"], t.p[2], t.v["impact_velocity"][5:7]
+    n = t.model.n
+    F, mu, v_old = t.v["impulse"], t.p[2], t.v["impact_velocity"][n:n + 2]
     return [("impact_impulse_normal", F[1], t.spec.impulse_min, np.inf),
             ("impact_friction", ca.vertcat(F[0] - mu * F[1], -F[0] - mu * F[1]), -np.inf, 0),
             ("impact_old_foot_lifts", v_old[1], 0, np.inf)]
@@ -203,26 +209,44 @@ def contact_forces(t: Transcription) -> list[Group]:
     """Stance-foot reaction unilateral (above normal_force_min · m g) and inside the cone."""
     if not t.spec.ground_constraints:
         return []
-    grf, mu, prm = t.rows["grf"], t.p[2], t.model.params
-    return [("ground_reaction_normal", grf[1, :], t.spec.normal_force_min * prm.total_mass * prm.g,
+    grf, mu, m = t.rows["grf"], t.p[2], t.model
+    return [("ground_reaction_normal", grf[1, :], t.spec.normal_force_min * m.total_mass * m.g,
              np.inf),
             ("ground_reaction_friction", ca.vertcat(grf[0, :] - mu * grf[1, :],
                                                     -grf[0, :] - mu * grf[1, :]), -np.inf, 0)]
 
 
+def knee_coordinates(model: Robot) -> list[int] | None:
+    """The coordinates that are the knees' angles (the five-link robot's q1, q4), or None
+    when the knees are combinations of coordinates (a chain's θ_i − θ_(i+1))."""
+    K = np.asarray(model.knee_matrix)
+    unit = (np.abs(K).sum(axis=1) == 1) & (K.max(axis=1) == 1)
+    return [int(np.argmax(r)) for r in K] if unit.all() else None
+
+
 def knees(t: Transcription) -> list[Group]:
-    """Knees q1, q4 >= knee_min on the scheme's interpolant between the points (the points
-    themselves through the bounds)."""
-    out = []
+    """Knees K q >= knee_min (K the robot's knee matrix) on the scheme's interpolant
+    between the points; at the points through the bounds when the knees are coordinates,
+    else as constraints there too."""
+    if not len(t.model.knee_matrix):
+        return []
+    n, idx, out = t.model.n, knee_coordinates(t.model), []
+    K = ca.DM(np.asarray(t.model.knee_matrix))
+    if idx is None:
+        out.append(("knee_at_points", ca.mtimes(K, t.v["q"]), t.spec.knee_min, np.inf))
     for s in (0.25, 0.75):
-        between = t.layout.state_between(t.v["T"], t.X, t.F, s)[[1, 4], :]
+        state = t.layout.state_between(t.v["T"], t.X, t.F, s)
+        between = state[idx, :] if idx is not None else ca.mtimes(K, state[:n, :])
         out.append((f"knee_between_points_{s}", between, t.spec.knee_min, np.inf))
     return out
 
 
 def _theta3(t: Transcription):
+    """The torso's angle at the points (the five-link robot's θ3 = q0 − q1 − q2)."""
     q = t.v["q"]
-    return q[0, :] - q[1, :] - q[2, :]
+    if t.model.coordinate_names[0] == "q0":
+        return q[0, :] - q[1, :] - q[2, :]
+    return t.model.torso_angle.map(t.layout.n_points)(q)
 
 
 # Equalities implied by others are left out: redundant equations make the constraint
@@ -288,7 +312,7 @@ def slacks(t: Transcription) -> list[Group]:
     if t.slack_energy:
         out.append(("positive_energy_slack", S[0, :] - t.rows["power"], 0, np.inf))
     if t.slack_joints:
-        out.append(("positive_work_slack", S[-5:, :] - jp, 0, np.inf))
+        out.append(("positive_work_slack", S[-t.model.n:, :] - jp, 0, np.inf))
     return out
 
 
@@ -308,10 +332,10 @@ def objective_terms(t: Transcription) -> tuple[dict, dict]:
     m, v = t.model, t.v
     c = ca.DM(t.layout.quadrature_weights())
     T, S, jp, power = v["T"], v["slack"], t.rows["joint_power"], t.rows["power"]
-    mgL = m.params.total_mass * m.params.g * ca.fmax(t.rows["foot"][0, -1], 1e-3)
+    mgL = m.total_mass * m.g * ca.fmax(t.rows["foot"][0, -1], 1e-3)
     integral = lambda row: T * ca.mtimes(row, c)
     pos_work_exact = integral(ca.sum1(ca.fmax(jp, 0)))
-    pos_work = integral(ca.sum1(S[-5:, :])) if t.slack_joints else pos_work_exact
+    pos_work = integral(ca.sum1(S[-m.n:, :])) if t.slack_joints else pos_work_exact
     optimised = {
         "torque_squared": integral(t.rows["tau_sq"]),
         "positive_work": pos_work,
@@ -326,24 +350,29 @@ def objective_terms(t: Transcription) -> tuple[dict, dict]:
 
 
 def variable_bounds(t: Transcription) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds on w: T in [period_min, period_max]; |q| <= π with knees >= knee_min;
-    joint-speed and torque limits (no ankle torque if asked); dq(0) = 0 for a start from
-    rest; slacks >= 0."""
-    spec, L = t.spec, t.layout
+    """Bounds on w: T in [period_min, period_max]; |q| <= π with knees >= knee_min (the
+    knees that are coordinates); joint-speed and torque limits (no torque at a joint
+    without a motor, nor at the ankle if asked); dq(0) = 0 for a start from rest; slacks
+    >= 0."""
+    spec, L, n = t.spec, t.layout, t.model.n
     M, n_slack, big = L.n_points, L.n_slack, 1e3
-    lo = {"q": np.full(5, -np.pi), "dq": np.full(5, -spec.joint_speed_max),
-          "ddq": np.full(5, -big), "tau": np.full(5, -spec.torque_max)}
-    hi = {"q": np.full(5, np.pi), "dq": np.full(5, spec.joint_speed_max),
-          "ddq": np.full(5, big), "tau": np.full(5, spec.torque_max)}
-    lo["q"][[1, 4]] = spec.knee_min
+    lo = {"q": np.full(n, -np.pi), "dq": np.full(n, -spec.joint_speed_max),
+          "ddq": np.full(n, -big), "tau": np.full(n, -spec.torque_max)}
+    hi = {"q": np.full(n, np.pi), "dq": np.full(n, spec.joint_speed_max),
+          "ddq": np.full(n, big), "tau": np.full(n, spec.torque_max)}
+    knee_idx = knee_coordinates(t.model)
+    if knee_idx is not None:
+        lo["q"][knee_idx] = spec.knee_min
+    idle = [j for j, on in enumerate(t.model.actuated) if not on]
     if not spec.ankle_torque:
-        lo["tau"][0] = hi["tau"][0] = 0.0
+        idle = sorted(set(idle) | {0})
+    lo["tau"][idle] = hi["tau"][idle] = 0.0
     rep = lambda d: [np.tile(d[k], (M, 1)) for k in ("q", "dq", "ddq", "tau")]
     lows, highs = rep(lo), rep(hi)
     if spec.start_from_rest:
         lows[1][0] = highs[1][0] = 0.0          # dq(0) = 0
-    lbx = L.pack(spec.period_min, *lows, np.full(7, -np.inf), np.full(2, -np.inf),
+    lbx = L.pack(spec.period_min, *lows, np.full(n + 2, -np.inf), np.full(2, -np.inf),
                  np.zeros((M, n_slack)), np.full(L.n_params, -2 * np.pi))
-    ubx = L.pack(spec.period_max, *highs, np.full(7, np.inf), np.full(2, np.inf),
+    ubx = L.pack(spec.period_max, *highs, np.full(n + 2, np.inf), np.full(2, np.inf),
                  np.full((M, n_slack), np.inf), np.full(L.n_params, 2 * np.pi))
     return lbx, ubx

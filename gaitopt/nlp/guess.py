@@ -49,16 +49,22 @@ def heel_strike_posture(model: BipedModel, step_length: float, knee: float = 0.1
     return q
 
 
-def _pack_with_dynamics(nlp, period: float, q: np.ndarray, dq: np.ndarray,
-                        ddq: np.ndarray) -> np.ndarray:
-    """Decision vector from a sampled motion: torques by inverse dynamics (clipped to the
-    problem's limits, no ankle torque if the problem has none), impact variables from the
-    impact map at the last point."""
+def pack_with_dynamics(nlp, period: float, q: np.ndarray, dq: np.ndarray,
+                       ddq: np.ndarray, tau: np.ndarray | None = None) -> np.ndarray:
+    """Decision vector from a sampled motion: the joint torques given, or by inverse
+    dynamics (eq. 2.19; u = B⁻¹ τ for a chain's joints), clipped to the problem's limits,
+    none at a joint without a motor (nor at the ankle if the problem has none); impact
+    variables from the impact map at the last point."""
     m, spec = nlp.model, nlp.spec
-    tau = np.array(m.inverse_dynamics(q.T, dq.T, ddq.T)).T
-    tau = np.clip(tau, -spec.torque_max, spec.torque_max)
-    if not spec.ankle_torque:
-        tau[:, 0] = 0.0
+    if tau is None:
+        tau = np.array(m.inverse_dynamics(q.T, dq.T, ddq.T)).T
+        B = np.asarray(m.joint_matrix)
+        if not np.array_equal(B, np.eye(m.n)):
+            tau = np.linalg.solve(B, tau.T).T
+    tau = np.clip(np.array(tau, float), -spec.torque_max, spec.torque_max)
+    idle = [j for j, on in enumerate(m.actuated) if not on] + ([0] if not spec.ankle_torque
+                                                               else [])
+    tau[:, idle] = 0.0
     dq_plus, F, v_old = (np.array(v).ravel() for v in m.impact_full(q[-1], dq[-1]))
     params = None
     if getattr(nlp, "vc", None) is not None:         # HZD: Bezier fitted to the motion
@@ -82,7 +88,7 @@ def interpolated_guess(nlp, step_length: float, period: float) -> np.ndarray:
     q = q_0 + s * (q_T - q_0) + np.sin(np.pi * s) * bump
     dq = (q_T - q_0) / period + w * np.cos(np.pi * s) * bump
     ddq = -w * w * np.sin(np.pi * s) * bump
-    return _pack_with_dynamics(nlp, period, q, dq, ddq)
+    return pack_with_dynamics(nlp, period, q, dq, ddq)
 
 
 def guess_from_gait(nlp, gait: Gait, period: float | None = None) -> np.ndarray:
@@ -91,7 +97,7 @@ def guess_from_gait(nlp, gait: Gait, period: float | None = None) -> np.ndarray:
     t = nlp.layout.point_fractions() * gait.step_period
     q, dq, ddq = gait.sample(t)
     scale = gait.step_period / T
-    return _pack_with_dynamics(nlp, T, q, dq * scale, ddq * scale ** 2)
+    return pack_with_dynamics(nlp, T, q, dq * scale, ddq * scale ** 2)
 
 
 def nominal_targets(spec) -> tuple[float, float]:

@@ -35,13 +35,13 @@ import casadi as ca
 import numpy as np
 
 from gaitopt.core import codegen
-from gaitopt.nlp.collocation import NEXTRA, NVAR, T_INDEX, CollocationLayout
+from gaitopt.nlp.collocation import T_INDEX, CollocationLayout
 from gaitopt.nlp.constraints import (CONSTRAINT_GROUPS, Transcription, objective_terms,
                                      point_outputs, variable_bounds)
 from gaitopt.core.gait import Gait
 from gaitopt.design.constraint_functions import GaitDesign
 from gaitopt.hzd.virtual_constraints import virtual_constraints
-from gaitopt.model.biped import BipedModel
+from gaitopt.model.robot import Robot
 from gaitopt.nlp.spec import NLPSpec, OBJECTIVES
 from gaitopt.nlp.verify import Verification, verify_solution
 from gaitopt.nlp.pointwise import point_functions, pointwise_derivatives, solver_functions
@@ -137,7 +137,7 @@ class GaitNLP:
 
     _point_opts = {"cse": True}
 
-    def __init__(self, model: BipedModel, spec: NLPSpec, kind: str = "dynamic",
+    def __init__(self, model: Robot, spec: NLPSpec, kind: str = "dynamic",
                  design: GaitDesign | None = None, verbose: bool = False):
         t0 = time.perf_counter()
         self.model, self.spec, self.kind, self.design = model, spec, kind, design
@@ -145,14 +145,14 @@ class GaitNLP:
         # continuation) enter the graph; their weights are parameters
         active = {k for k, v in spec.objective.items() if v > 0} | {"torque_squared"}
         # positive parts enter through epigraph slacks s >= x, s >= 0 (exact and smooth):
-        # one per point for the total power, five for the joint powers
+        # one per point for the total power, one per joint for the joint powers
         self._slack_energy = "positive_energy" in active
         self._slack_joints = bool(active & {"positive_work", "cost_of_transport"})
-        n_slack = int(self._slack_energy) + 5 * int(self._slack_joints)
+        n_slack = int(self._slack_energy) + model.n * int(self._slack_joints)
         self.vc = virtual_constraints(model, spec.bezier_degree) if kind == "hzd" else None
         L = self.layout = CollocationLayout(spec.intervals, spec.scheme, spec.degree, n_slack,
-                                            self.vc.n_alpha if self.vc else 0)
-        point = ca.Function("gait_point", [zs := ca.SX.sym("z", NVAR)],
+                                            self.vc.n_alpha if self.vc else 0, model.n)
+        point = ca.Function("gait_point", [zs := ca.SX.sym("z", L.nvar)],
                             [ca.vertcat(*point_outputs(model, zs).values())], ["z"], ["y"],
                             self._point_opts)
         point_fns = self._point_functions(point)
@@ -168,9 +168,10 @@ class GaitNLP:
                 if name in active)
         # Everything evaluated point by point is one SX Function of the point's variables;
         # the rest of the NLP sees its results through the symbol Y (one column per point)
-        point_offset = 1 + NEXTRA
+        point_offset = 1 + L.nextra
         Y_of_w = point.map(L.n_points, "serial")(
-            ca.reshape(w[point_offset:point_offset + NVAR * L.n_points], NVAR, L.n_points))
+            ca.reshape(w[point_offset:point_offset + L.nvar * L.n_points], L.nvar,
+                       L.n_points))
         outer = ca.Function("outer", [w, p, tr.Y], [ca.vertcat(*exact.values()), G, J])
         terms_w, G_w, J_w = outer(w, p, Y_of_w)
         self._terms = ca.Function("objective_terms", [w, p], [terms_w], ["w", "p"], ["terms"])
@@ -325,7 +326,7 @@ class GaitNLP:
         if L.n_slack == 0:
             return np.asarray(w, float)
         v = L.unpack(w)
-        jp = v["tau"] * v["dq"]
+        jp = v["tau"] * (v["dq"] @ np.asarray(self.model.joint_matrix))   # tau_j φ̇_j
         cols = ([jp.sum(axis=1, keepdims=True)] if self._slack_energy else []) + (
             [jp] if self._slack_joints else [])
         return L.pack(v["T"], v["q"], v["dq"], v["ddq"], v["tau"], v["impact_velocity"],

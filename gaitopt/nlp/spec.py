@@ -82,6 +82,8 @@ class NLPSpec:
             profile sits on the stair under it (:func:`gaitopt.nlp.constraints.stair_ground`).
         clearance: swing-foot height at mid-step of the minimum clearance profile
             4 c s (1 - s), s = t / T [m].
+        foot_above_ground: keep the swing foot above that profile (false: the compass
+            gait's convention, its straight swing leg passing through the ground).
         erect_torso: impose θ3 = 0 (S1) along the step.
         torso_tilt_max: impose |θ3| <= this along the step [rad] (an erect torso within a band).
         knee_bias: impose q1 = σ (S3) along the step [rad], or None.
@@ -120,6 +122,7 @@ class NLPSpec:
     normal_force_min: float = 0.0
     impulse_min: float = 1e-3
     clearance: float = 0.0
+    foot_above_ground: bool = True
     step_height: float = 0.0
     erect_torso: bool = False
     torso_tilt_max: float | None = None

@@ -12,6 +12,7 @@ import numpy as np
 
 from gaitopt.core.gait import Gait, HeelStrike
 from gaitopt.model.biped import BipedModel
+from gaitopt.model.robot import Robot
 from gaitopt.model.impact import impact_is_physical
 from gaitopt.nlp.collocation import CollocationLayout
 from gaitopt.nlp.constraints import stair_ground
@@ -26,7 +27,7 @@ class Verification:
         dynamics_residual_max: max |D ddq + h + G - tau| on a 10x finer grid, from the
             scheme's interpolating polynomials [N m].
         periodicity_error: ||q(0) - R q(T)|| + ||dq(0) - R impact(q(T), dq(T))|| [rad, rad/s].
-        knee_min: smallest of q1, q4 on the fine grid [rad].
+        knee_min: smallest knee angle (the five-link robot's q1, q4) on the fine grid [rad].
         foot_height_min: lowest swing foot on the fine grid (between the mesh points too),
             away from both ends [m]; with a clearance profile it must stay above ground.
         friction_ratio_max: worst |F_x| / F_y of the stance foot on the fine grid.
@@ -76,7 +77,7 @@ def hzd_checks(m: BipedModel, vc, q: np.ndarray, dq: np.ndarray, alpha: np.ndarr
     return info, failures
 
 
-def verify_solution(m: BipedModel, L: CollocationLayout, spec: NLPSpec,
+def verify_solution(m: Robot, L: CollocationLayout, spec: NLPSpec,
                     w: np.ndarray, vc=None) -> tuple[Gait, Verification]:
     """The solved step as a Gait, and its independent checks (by other expressions than
     the NLP's constraints: the interpolants on a 10x finer grid, the impact map); for the
@@ -93,7 +94,8 @@ def verify_solution(m: BipedModel, L: CollocationLayout, spec: NLPSpec,
     ground = stair_ground(np.asarray(fine["t"]) / vals["T"], spec.step_height)  # under the foot
     foot_min = float((footf[1] - ground)[edge:-edge].min())
     fr_max = float(np.max(np.abs(grff[0]) / np.maximum(grff[1], 1e-9)))
-    knee_min = float(min(qf[1].min(), qf[4].min()))
+    K = np.asarray(m.knee_matrix)
+    knee_min = float((K @ qf).min()) if len(K) else float("inf")
     dq_plus, F, v_old = (np.array(v).ravel() for v in m.impact_full(q[-1], dq[-1]))
     q_next, dq_next = m.R @ q[-1], m.R @ dq_plus
     per = float(np.linalg.norm(q[0] - q_next))
@@ -108,7 +110,9 @@ def verify_solution(m: BipedModel, L: CollocationLayout, spec: NLPSpec,
     # the physical check: no hyperextension anywhere (knee_min itself is a design margin)
     if knee_min < min(spec.knee_min, 0.0) - 1e-3:
         failures.append(f"knee hyperextended: {knee_min:.4f} rad between mesh points")
-    if foot_min < -1e-3:
+    if not spec.foot_above_ground:
+        pass                       # the compass gait's convention: the foot passes through
+    elif foot_min < -1e-3:
         failures.append(f"swing foot {foot_min * 1e3:.2f} mm below ground between points")
     elif spec.clearance > 0 and foot_min <= 0:
         failures.append(f"swing foot touches the ground mid-step ({foot_min * 1e3:+.3f} mm "
@@ -144,15 +148,17 @@ def verify_solution(m: BipedModel, L: CollocationLayout, spec: NLPSpec,
     return _as_gait(m, L, vals, hs, dyn_max, info), ver
 
 
-def _as_gait(m: BipedModel, L: CollocationLayout, vals: dict, hs: HeelStrike,
+def _as_gait(m: Robot, L: CollocationLayout, vals: dict, hs: HeelStrike,
              residual_max: float, info: dict) -> Gait:
     """The mesh-point values as a Gait (energies, foot and stance force by the model)."""
     q, dq, ddq = vals["q"], vals["dq"], vals["ddq"]
     K = np.array(m.kinetic_energy(q.T, dq.T)).ravel()
     P = np.array(m.potential_energy(q.T)).ravel()
     # the model it was made with: a closed loop on this gait then walks the same robot
-    info = {"grf": np.array(m.stance_force(q.T, dq.T, ddq.T)).T, **info,
-            "params": m.params.as_dict(), "slope": m.slope}
+    robot = ({"params": m.params.as_dict()} if isinstance(m, BipedModel)
+             else {"robot_record": m.spec.as_dict()})
+    info = {"grf": np.array(m.stance_force(q.T, dq.T, ddq.T)).T, **info, **robot,
+            "slope": m.slope}
     return Gait(t=L.point_fractions() * vals["T"], q=q, dq=dq, ddq=ddq, tau=vals["tau"], K=K,
                 P=P, V=K + P, foot=np.array(m.swing_foot(q.T)).T, heel_strike=hs,
                 status="solved", reason="", source="nlp", residual_max=residual_max, info=info)

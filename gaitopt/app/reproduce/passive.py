@@ -229,7 +229,8 @@ def _chain_gaits(ctx: ReproduceContext) -> None:
     cg = ChainModel(load_chain(robots / "compass-gait.toml"), 0.05235987755982989)
     lc = PassiveStepMap(cg).limit_cycle(np.array([-0.27, -0.27, 1.09, -0.38]), 0.73)
     g80 = solve_chain_gait(cg, ChainGaitSpec(intervals=80, step_length=lc.step_length,
-                                             ground=False, period_min=0.5, period_max=1.0))
+                                             ground=False, period_min=0.5, period_max=1.0,
+                                             scheme="trapezoidal"))
     kw_spec = replace(load_chain(robots / "kneed-walker.toml"), actuated=(True,) * 4)
     kw = ChainModel(kw_spec, 0.0)
     full = solve_chain_gait(kw, ChainGaitSpec(intervals=40, step_length=0.3,
