@@ -44,6 +44,8 @@ CHAIN = [
     ("terrain.slope=0.4", "terrain.slope"), ("terrain.step_height=0.5", "terrain.step_height"),
     ("robot.file=3", "robot.file"), ("problem.kind=\"passive\"", "problem.kind"),
     ("problem.name=[1]", "problem.name"), ("problem.description=1", "problem.description"),
+    ("nlp.scheme=\"euler\"", "nlp.scheme"), ("nlp.hzd=1", "nlp.hzd"),
+    ("nlp.bezier_degree=1", "nlp.bezier_degree"),
 ]
 
 
@@ -163,6 +165,12 @@ def test_limit_cycle_refuses_a_bad_value(setting, key, tmp_path, capsys):
 def test_chain_gait_refuses_a_bad_value(setting, key, tmp_path, capsys):
     _check(["chain-gait", str(P / "compass-gait-powered.toml"), "--set", setting, "--out",
             str(tmp_path / "o")], tmp_path / "o", capsys, key)
+
+
+def test_an_hzd_chain_gait_needs_its_motors_at_the_joints_only(tmp_path, capsys):
+    _check(["optimize", str(P / "compass-gait-powered.toml"), "--set", "nlp.hzd=true",
+            "--set", "nlp.actuated=[true, true]", "--out", str(tmp_path / "o")],
+           tmp_path / "o", capsys, "nlp.actuated")
 
 
 NOWHERE = "/proc/gaitopt-never/x"          # an --out that is refused: nothing ever runs

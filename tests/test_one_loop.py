@@ -154,15 +154,18 @@ def test_a_given_estimate_replaces_the_uncertainty(kneed_walker):
 
 
 def test_motors_the_law_needs_are_checked(kneed_walker):
-    """CTC on a robot without an ankle motor, hzd_io on a chain robot and SMC gains for
-    another number of joints are refused, naming the key."""
+    """CTC on a robot without an ankle motor, hzd_io without an HZD gait or without a knee
+    motor, and SMC gains for another number of joints are refused, naming the key."""
     model, _, ref = kneed_walker
     no_ankle = ChainModel(replace(model.spec, actuated=(False, True, True, True)), 0.0)
     with pytest.raises(SpecError, match="no motor at stance ankle") as exc:
         ClosedLoop(no_ankle, ControllerSpec(name="c", kind="ctc", lam=20.0), ref)
     assert exc.value.key == "controller.kind"
-    with pytest.raises(SpecError, match="five-link"):
+    with pytest.raises(SpecError, match="needs an HZD gait"):     # a gait without outputs
         ClosedLoop(model, ControllerSpec(name="h", kind="hzd_io", lam=20.0), ref)
+    idle_knee = ChainModel(replace(model.spec, actuated=(False, False, True, True)), 0.0)
+    with pytest.raises(SpecError, match="no[ne]* at stance shank/stance thigh"):
+        ClosedLoop(idle_knee, ControllerSpec(name="h", kind="hzd_io", lam=20.0), ref)
     bad = ControllerSpec(name="s", kind="smc", lam=20.0, eta=(1.0, 2.0, 3.0, 4.0, 5.0))
     with pytest.raises(SpecError, match="5 switching gains for a robot of 4") as exc:
         ClosedLoop(model, bad, ref)
@@ -296,3 +299,46 @@ def test_robustness_of_a_model_files_robot(tmp_path, capsys):
     assert sim["steps_completed"] == int(row["steps"])
     assert sim["fell"] == (row["fell"] == "True")
     capsys.readouterr()
+
+
+@pytest.mark.slow          # ~15 s: RABBIT's HZD gait solved, two closed loops compiled
+def test_rabbit_as_a_chain_walks_its_hzd_gait_like_the_five_link_robot(tmp_path):
+    """The HZD input-output law on any robot: RABBIT built as a chain (absolute angles,
+    outputs the joint map's angles φ = P q_a, P = diag(1, 1, 1, −1)) walks its five-link HZD
+    gait as the five-link robot does.  ÿ = v is equivariant under a constant linear change
+    of outputs, so the two walks are θ = M q of each other, to 1e-8 over 8 steps."""
+    from gaitopt.app.spec import load_problem
+    from gaitopt.control.spec import load_controller
+    from gaitopt.model.biped import BipedModel
+    from gaitopt.nlp.solve import solve_problem
+    from gaitopt.model.robot import robots_dir
+    spec = load_problem(ROOT / "problems" / "hzd-rabbit.toml")
+    five = BipedModel(spec.params)
+    _, res = solve_problem(spec, five)
+    assert res.success
+    chain = ChainModel(load_chain(robots_dir() / "rabbit.toml"))
+    P = np.diag([1.0, 1.0, 1.0, -1.0])
+    hzd = dict(res.gait.info["hzd"], alpha=P @ np.asarray(res.gait.info["hzd"]["alpha"]))
+    gait = _in_absolute_angles(res.gait, five.M)
+    gait = replace(gait, info={**gait.info, "hzd": hzd})
+    io = load_controller(ROOT / "controllers" / "hzd-io.toml")
+    settings = SimulationSettings(steps=8)
+    a = ClosedLoop(five, io, res.gait, settings=settings).run()
+    b = ClosedLoop(chain, io, gait, settings=settings).run()
+    assert a.steps_completed == b.steps_completed == 8
+    np.testing.assert_allclose(b.t, a.t, atol=1e-9)
+    np.testing.assert_allclose(b.q, a.q @ five.M.T, atol=1e-8)
+    u = np.linalg.solve(chain.joint_matrix, b.tau.T).T      # the joints' torques
+    assert np.abs(u[:, 0]).max() < 1e-9                      # none at the ankle
+    # the one gait NLP's HZD kind on the chain: the same optimum (the virtual constraints'
+    # family is the same under φ = P q_a), from the five-link gait as its first iterate
+    from gaitopt.nlp.guess import pack_with_dynamics
+    from gaitopt.nlp.problem import GaitNLP
+    nlp = GaitNLP(chain, spec.nlp, "hzd")
+    g = res.gait
+    again = nlp.solve(pack_with_dynamics(nlp, g.step_period, g.q @ five.M.T, g.dq @ five.M.T,
+                                         g.ddq @ five.M.T))
+    assert again.success, (again.ipopt_status, again.verification.failures)
+    assert again.objective == pytest.approx(res.objective, rel=1e-6)
+    np.testing.assert_allclose(again.gait.q, g.q @ five.M.T, atol=1e-4)
+    assert again.gait.info["hzd"]["y_plus_max"] < 1e-6

@@ -13,6 +13,7 @@ from gaitopt.app import io
 from gaitopt.app.passive import stick_figure, robot_problem
 from gaitopt.core.errors import SolverError, SpecError
 from gaitopt.core.tables import blame_overrides
+from gaitopt.nlp.collocation import SCHEMES
 from gaitopt.model.chain import ChainModel, ChainSpec
 from gaitopt.core.gait_file import gait_arrays
 from gaitopt.nlp.chain_gait import (ChainGait, ChainGaitSpec, as_reference_gait,
@@ -45,7 +46,8 @@ def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
                             "free: use a model file without knee_lock", key="robot.file")
         t = top.sub("terrain", ("slope", "step_height"))
         n = top.sub("nlp", ("intervals", "step_length", "speed", "period_min", "period_max",
-                            "clearance", "ground", "actuated", "torque_max", "continuation"))
+                            "clearance", "ground", "actuated", "torque_max", "continuation",
+                            "scheme", "hzd", "bezier_degree"))
         if n.has("step_length") == n.has("speed"):
             raise SpecError("give exactly one of step_length [m] and speed [m/s]",
                             key="nlp.step_length")
@@ -69,7 +71,14 @@ def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
             clearance=n.number("clearance", 0.02, minimum=0.0),
             ground=n.boolean("ground", True), actuated=actuated,
             torque_max=n.number("torque_max", 200.0, positive=True),
+            scheme=n.string("scheme", "hermite_simpson", choices=SCHEMES),
+            hzd=n.boolean("hzd", False),
+            bezier_degree=n.integer("bezier_degree", 5, minimum=2, maximum=12),
             step_height=t.number("step_height", 0.0, minimum=-0.3, maximum=0.3))
+        if spec.hzd and actuated and tuple(actuated) != (False,) + (True,) * (robot.n - 1):
+            raise SpecError("an HZD gait has no ankle motor and a motor at every other joint: "
+                            f"actuated = [false{', true' * (robot.n - 1)}] (or leave it out)",
+                            key="nlp.actuated")
         if not spec.period_max > spec.period_min:
             raise SpecError("must be > period_min", key="nlp.period_max")
         cont = n.numbers("continuation", (), minimum=-0.3, longest=20) \

@@ -39,7 +39,6 @@ from gaitopt.control.stairs import Stairs
 from gaitopt.core import codegen
 from gaitopt.core.errors import SpecError
 from gaitopt.core.gait import Gait
-from gaitopt.model.biped import BipedModel
 from gaitopt.model.robot import Robot
 
 log = logging.getLogger(__name__)
@@ -96,12 +95,14 @@ class SimResult:
 
 def check_actuation(robot: Robot, spec: ControllerSpec) -> None:
     """Refuse a controller the robot's motors cannot realise: computed torque and sliding
-    mode command every coordinate (the stance ankle included), ``hzd_io`` is the five-link
-    robot's (its virtual constraints)."""
+    mode command every coordinate (the stance ankle included), ``hzd_io`` every joint but
+    the ankle (it applies none there)."""
     if spec.kind == "hzd_io":
-        if not isinstance(robot, BipedModel):
-            raise SpecError(f"hzd_io is built for the five-link robot; {robot.name} walks "
-                            "under ctc or smc", source=spec.source, key="controller.kind")
+        if not all(robot.actuated[1:]):
+            idle = [j for j, on in zip(robot.joint_names[1:], robot.actuated[1:]) if not on]
+            raise SpecError(f"hzd_io needs a motor at every joint but the ankle; "
+                            f"{robot.name} has none at {', '.join(idle)}",
+                            source=spec.source, key="controller.kind")
         return
     if not all(robot.actuated):
         idle = [j for j, on in zip(robot.joint_names, robot.actuated) if not on]

@@ -133,7 +133,8 @@ def read_gait(path: str | Path) -> Gait:
                 status=str(d.get("status", "heel_strike")), source=str(d.get("source", "file")),
                 info={"file": source, **{k: d[k] for k in ("t_fine", "q_fine", "dq_fine",
                                                            "ddq_fine", "tau_fine", "grf")
-                                         if k in d}, **_params(d, source), **_hzd(d, source),
+                                         if k in d}, **_params(d, source),
+                      **_hzd(d, source, width),
                       **robot,
                       **_slope(d, source), **_step_height(d, source)})
 
@@ -160,7 +161,7 @@ def _slope(d: dict, source: str) -> dict:
     return _terrain_scalar(d, source, "slope", 0.5, "the ground's slope in rad")
 
 
-def _hzd(d: dict, source: str) -> dict:
+def _hzd(d: dict, source: str, width: int = 5) -> dict:
     """``{"hzd": {alpha, theta_plus, theta_minus, degree}}`` of an HZD gait, checked."""
     if "hzd_alpha" not in d and "hzd_theta_range" not in d:
         return {}
@@ -168,10 +169,10 @@ def _hzd(d: dict, source: str) -> dict:
     if a is None or tr is None:
         raise SpecError("an HZD gait needs both hzd_alpha and hzd_theta_range", source=source,
                         key="hzd_alpha" if a is None else "hzd_theta_range")
-    if not (np.issubdtype(a.dtype, np.number) and a.ndim == 2 and a.shape[0] == 4
+    if not (np.issubdtype(a.dtype, np.number) and a.ndim == 2 and a.shape[0] == width - 1
             and 3 <= a.shape[1] <= 13 and np.isfinite(a).all()):
-        raise SpecError("expected 4 x (M+1) finite Bezier coefficients, 2 <= M <= 12",
-                        source=source, key="hzd_alpha")
+        raise SpecError(f"expected {width - 1} x (M+1) finite Bezier coefficients (one row "
+                        "per actuated joint), 2 <= M <= 12", source=source, key="hzd_alpha")
     if not (np.issubdtype(tr.dtype, np.number) and tr.shape == (2,) and np.isfinite(tr).all()
             and tr[1] > tr[0]):
         raise SpecError("expected (theta_plus, theta_minus), finite and increasing",

@@ -201,6 +201,7 @@ class BipedModel:
         x, dx = ca.SX.sym("q", 5), ca.SX.sym("dq", 5)
         self.joint_velocity = ca.Function("joint_velocity", [x, dx], [dx], ["q", "dq"],
                                           ["dphi"])
+        self.joint_angles = ca.Function("joint_angles", [x], [x], ["q"], ["phi"])
 
     def scaled(self, e_m: float = 0.0, e_I: float = 0.0, e_l: float = 0.0,
                e_d: float = 0.0) -> "BipedModel":

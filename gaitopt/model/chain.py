@@ -361,6 +361,7 @@ class ChainModel:
         _, B = joint_map(self)
         self.input_matrix = B[:, [k for k, on in enumerate(self.actuated) if on]]
         self.joint_matrix = B                      # every joint's torque (motor or not)
+        self.joint_angles, _ = joint_map(self)     # φ(θ): the ankle's, then each joint's
         # the coordinates are the links' absolute angles: θ = M x, x = N θ, both I
         self.M = self.N = np.eye(self.n)
         self.R = self.relabel_matrix()

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.optimize import least_squares
 
-from gaitopt.core.errors import SolverError
+from gaitopt.core.errors import SolverError, SpecError
 from gaitopt.core.gait import Gait
 from gaitopt.model.chain import ChainModel
 from gaitopt.nlp.guess import guess_from_gait, pack_with_dynamics
@@ -56,6 +56,10 @@ class ChainGaitSpec:
         ground: keep the swing foot above the ground between the ends (False: the compass
             gait's convention, whose straight swing leg passes through the ground mid-step).
         scheme: the NLP's collocation scheme (trapezoidal, hermite_simpson, ...).
+        hzd: a hybrid-zero-dynamics gait (Westervelt et al. 2007): the joints follow Bezier
+            virtual constraints of degree ``bezier_degree`` in the stance leg's angle, the
+            motion is invariant through the impact, no ankle torque (every other joint
+            needs a motor); the hzd_io controller then tracks it.
     """
 
     intervals: int = 30
@@ -69,6 +73,8 @@ class ChainGaitSpec:
     step_height: float = 0.0
     ground: bool = True
     scheme: str = "hermite_simpson"
+    hzd: bool = False
+    bezier_degree: int = 5
 
 
 @dataclass(frozen=True)
@@ -99,12 +105,17 @@ def nlp_spec(model: ChainModel, spec: ChainGaitSpec) -> NLPSpec:
     if len(actuated) != model.n:
         raise ValueError(f"actuated needs {model.n} entries (ankle, then {model.n - 1} "
                          "joints)")
+    if spec.hzd and tuple(actuated) != (False,) + (True,) * (model.n - 1):
+        raise SpecError("an HZD gait has no ankle motor and a motor at every other joint "
+                        f"(actuated = [false{', true' * (model.n - 1)}])",
+                        key="nlp.actuated")
     return NLPSpec(intervals=spec.intervals, scheme=spec.scheme, step_length=spec.step_length,
                    speed=spec.speed, period_min=spec.period_min, period_max=spec.period_max,
                    torque_max=spec.torque_max, joint_speed_max=50.0, knee_min=0.0,
                    ankle_torque=bool(actuated[0]), clearance=spec.clearance,
                    foot_above_ground=spec.ground, step_height=spec.step_height,
                    regularize_first=False, verify_residual=0.05,
+                   bezier_degree=spec.bezier_degree,
                    ipopt=IpoptSpec(max_iter=3000, tol=1e-9))
 
 
@@ -114,7 +125,8 @@ def build_chain_nlp(model: ChainModel, spec: ChainGaitSpec, verbose: bool = Fals
     actuated = spec.actuated or model.spec.actuated
     if actuated and tuple(actuated) != tuple(model.actuated):
         model = ChainModel(replace(model.spec, actuated=tuple(actuated)), model.slope)
-    return GaitNLP(model, nlp_spec(model, spec), verbose=verbose)
+    return GaitNLP(model, nlp_spec(model, spec), "hzd" if spec.hzd else "dynamic",
+                   verbose=verbose)
 
 
 def scissor_guess(nlp: GaitNLP, spec: ChainGaitSpec) -> np.ndarray:

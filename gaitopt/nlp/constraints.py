@@ -92,8 +92,8 @@ class Transcription:
 
     @property
     def alpha(self):
-        """The Bezier coefficients (4 x (M+1)) of the HZD kind."""
-        return ca.reshape(self.v["params"], 4, self.vc.degree + 1)
+        """The Bezier coefficients ((n − 1) x (M+1)) of the HZD kind."""
+        return ca.reshape(self.v["params"], self.vc.n_outputs, self.vc.degree + 1)
 
     @property
     def theta_range(self):
@@ -116,7 +116,8 @@ def collocation(t: Transcription) -> list[Group]:
     """The scheme's collocation equations for (q, dq)' = (dq, ddq)."""
     eqs = t.layout.collocation_equations(t.v["T"], t.X, t.F)
     if t.kind == "hzd":            # the zero dynamics only: q0 and its rate
-        eqs = [e[[0, 5], :] if e.size1() == 10 else e[[0], :] for e in eqs]
+        n = t.model.n
+        eqs = [e[[0, n], :] if e.size1() == 2 * n else e[[0], :] for e in eqs]
     return [("collocation", ca.vertcat(*[ca.vec(e) for e in eqs]), 0, 0)]
 
 
@@ -241,6 +242,16 @@ def knees(t: Transcription) -> list[Group]:
     return out
 
 
+def joint_speeds(t: Transcription) -> list[Group]:
+    """|φ̇_j| <= joint_speed_max at the points when the joints' rates φ̇ = Bᵀ q̇ are not the
+    coordinates' rates (a chain's absolute angles; the five-link robot's are bounds)."""
+    B = np.asarray(t.model.joint_matrix)
+    if np.array_equal(B, np.eye(t.model.n)):
+        return []
+    v = t.spec.joint_speed_max
+    return [("joint_speed", ca.mtimes(ca.DM(B.T), t.v["dq"]), -v, v)]
+
+
 def _theta3(t: Transcription):
     """The torso's angle at the points (the five-link robot's θ3 = q0 − q1 − q2)."""
     q = t.v["q"]
@@ -320,7 +331,7 @@ def slacks(t: Transcription) -> list[Group]:
 CONSTRAINT_GROUPS: tuple[Callable[[Transcription], list[Group]], ...] = (
     dynamics, collocation, impact, periodicity, heel_strike, targets, clearance,
     impact_admissible, contact_forces, knees, torso, knee_bias, constraint_function_rows,
-    slacks, virtual_constraint_rows, stair_edges)
+    slacks, virtual_constraint_rows, stair_edges, joint_speeds)
 
 
 # --------------------------------------------------------------- objective
@@ -360,6 +371,10 @@ def variable_bounds(t: Transcription) -> tuple[np.ndarray, np.ndarray]:
           "ddq": np.full(n, -big), "tau": np.full(n, -spec.torque_max)}
     hi = {"q": np.full(n, np.pi), "dq": np.full(n, spec.joint_speed_max),
           "ddq": np.full(n, big), "tau": np.full(n, spec.torque_max)}
+    if not np.array_equal(np.asarray(t.model.joint_matrix), np.eye(n)):
+        # the joints' speeds are combinations of the coordinates' rates: constrained by
+        # :func:`joint_speeds`, the rates themselves bounded loosely
+        lo["dq"], hi["dq"] = 10 * lo["dq"], 10 * hi["dq"]
     knee_idx = knee_coordinates(t.model)
     if knee_idx is not None:
         lo["q"][knee_idx] = spec.knee_min

@@ -70,7 +70,8 @@ def pack_with_dynamics(nlp, period: float, q: np.ndarray, dq: np.ndarray,
     if getattr(nlp, "vc", None) is not None:         # HZD: Bezier fitted to the motion
         theta = np.array(nlp.vc.phase(q.T)).ravel()
         s = (theta - theta[0]) / (theta[-1] - theta[0])
-        params = fit_bezier(s, q[:, 1:5], nlp.vc.degree).ravel(order="F")
+        phi = np.array(m.joint_angles(q.T)).T          # the joints' angles (five-link: q)
+        params = fit_bezier(s, phi[:, 1:], nlp.vc.degree).ravel(order="F")
     return nlp.layout.pack(period, q, dq, ddq, tau, np.r_[m.M @ dq_plus, v_old], F,
                            params=params)
 

@@ -49,7 +49,7 @@ class Verification:
 
 
 
-def hzd_checks(m: BipedModel, vc, q: np.ndarray, dq: np.ndarray, alpha: np.ndarray,
+def hzd_checks(m: Robot, vc, q: np.ndarray, dq: np.ndarray, alpha: np.ndarray,
                tau0: np.ndarray) -> tuple[dict, list[str]]:
     """An HZD gait's outputs: max |y|, |ẏ| at the mesh points and just after the impact
     (the impact map and relabelling applied to the last point: invariance), and τ0."""
@@ -127,7 +127,8 @@ def verify_solution(m: Robot, L: CollocationLayout, spec: NLPSpec,
         failures.append(why)
     hzd = None
     if vc is not None:
-        alpha = np.asarray(vals["params"], float).reshape(4, vc.degree + 1, order="F")
+        alpha = np.asarray(vals["params"], float).reshape(vc.n_outputs, vc.degree + 1,
+                                                          order="F")
         hzd, more = hzd_checks(m, vc, q, dq, alpha, vals["tau"][:, 0])
         failures += more
     ver = Verification(dynamics_residual_max=dyn_max, periodicity_error=per,
