@@ -16,7 +16,8 @@ import thesis_forms as tf
 
 from gaitopt.analysis.passive import PassiveStepMap
 from gaitopt.model.biped import BipedModel
-from gaitopt.model.chain import ChainModel, ChainSpec, Link, parse_chain, thesis_chain
+from gaitopt.model.chain import ChainModel
+from gaitopt.model.chain_spec import ChainSpec, Link, parse_chain, thesis_chain
 from gaitopt.core.errors import SpecError
 
 COMPASS = ChainSpec("compass-gait", (Link("leg", 5.0, 0.0, 1.0, 0.5),), hip_mass=10.0)
@@ -159,7 +160,7 @@ ROBOTS = sorted((Path(__file__).resolve().parent.parent / "problems" / "robots")
 def test_every_robot_file_is_physical(path, rng):
     """SPD mass matrix, energy conserved without torque (CVODES), angular momentum about the
     new contact conserved through the impact, for every shipped model file."""
-    from gaitopt.model.chain import load_chain
+    from gaitopt.model.chain_spec import load_chain
     spec = load_chain(path)
     m = ChainModel(spec, 0.02)
     P = PassiveStepMap(m)
@@ -183,7 +184,7 @@ def test_every_robot_file_is_physical(path, rng):
 
 
 def test_the_thesis_robot_file_is_the_builtin_model(rng):
-    from gaitopt.model.chain import load_chain
+    from gaitopt.model.chain_spec import load_chain
     c = ChainModel(load_chain([p for p in ROBOTS if p.stem == "thesis"][0]))
     b = BipedModel()
     th = rng.normal(size=5)

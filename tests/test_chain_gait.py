@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from gaitopt.analysis.passive import PassiveStepMap
-from gaitopt.model.chain import ChainModel, joint_map, load_chain
+from gaitopt.model.chain import ChainModel, joint_map
+from gaitopt.model.chain_spec import load_chain
 from gaitopt.nlp.chain_gait import ChainGaitSpec, solve_chain_gait
 
 ROOT = Path(__file__).resolve().parent.parent

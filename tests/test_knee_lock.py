@@ -17,7 +17,8 @@ import thesis_forms as tf
 
 from gaitopt.analysis.kneed_passive import KneedStepMap
 from gaitopt.core.errors import SpecError
-from gaitopt.model.chain import ChainModel, load_chain, parse_chain
+from gaitopt.model.chain import ChainModel
+from gaitopt.model.chain_spec import load_chain, parse_chain
 from gaitopt.model.knee_lock import KneeLockModel
 
 ROBOT = Path(__file__).resolve().parent.parent / "problems" / "robots" / "kneed-walker-passive.toml"

@@ -18,7 +18,8 @@ from gaitopt.control.closed_loop import ClosedLoop
 from gaitopt.control.settings import SimulationSettings
 from gaitopt.control.spec import ControllerSpec, Uncertainty
 from gaitopt.core.errors import SpecError
-from gaitopt.model.chain import ChainModel, load_chain, thesis_chain
+from gaitopt.model.chain import ChainModel
+from gaitopt.model.chain_spec import load_chain, thesis_chain
 from gaitopt.nlp.chain_gait import ChainGaitSpec, as_reference_gait, solve_chain_gait
 
 ROOT = Path(__file__).resolve().parents[1]

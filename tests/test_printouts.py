@@ -149,7 +149,8 @@ def test_the_sweeps_energy_profiles_are_coloured_by_speed_with_units(smooth24_ga
 
 def test_passive_figures_label_both_axes_with_the_models_units():
     from gaitopt.app.passive import _phase_figure, stick_figure
-    from gaitopt.model.chain import ChainModel, load_chain
+    from gaitopt.model.chain import ChainModel
+    from gaitopt.model.chain_spec import load_chain
     from pathlib import Path
     th = np.zeros((5, 2))
     assert _phase_figure(None, th, th, "t", time_unit="s").axes[0].get_ylabel() == "rate [rad/s]"

@@ -95,7 +95,8 @@ def test_compass_gait_walks_down_stairs(tmp_path):
     import json
     from gaitopt.app.cli import main
     from gaitopt.analysis.passive import PassiveStepMap
-    from gaitopt.model.chain import ChainModel, load_chain
+    from gaitopt.model.chain import ChainModel
+    from gaitopt.model.chain_spec import load_chain
     out = tmp_path / "stairs"
     assert main(["limit-cycle", str(ROOT / "problems/compass-gait-stairs.toml"), "--out",
                  str(out), "-q"]) == 0

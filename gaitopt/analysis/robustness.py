@@ -31,7 +31,8 @@ from gaitopt.control.events import FALL_KINDS, fall_kind
 from gaitopt.control.spec import SAMPLE_QUANTITIES, ControllerSpec, Sample, Uncertainty
 from gaitopt.core.gait import Gait
 from gaitopt.model.biped import BipedModel
-from gaitopt.model.chain import ChainModel, ChainSpec
+from gaitopt.model.chain import ChainModel
+from gaitopt.model.chain_spec import ChainSpec
 from gaitopt.model.params import BipedParams
 
 Z95 = 1.959963984540054

@@ -12,9 +12,11 @@ import numpy as np
 from gaitopt.app import io
 from gaitopt.app.passive import stick_figure, robot_problem
 from gaitopt.core.errors import SolverError, SpecError
+from gaitopt.core.gait import Gait
 from gaitopt.core.tables import blame_overrides
 from gaitopt.nlp.collocation import SCHEMES
-from gaitopt.model.chain import ChainModel, ChainSpec
+from gaitopt.model.chain import ChainModel
+from gaitopt.model.chain_spec import ChainSpec
 from gaitopt.core.gait_file import gait_arrays
 from gaitopt.nlp.chain_gait import (ChainGait, ChainGaitSpec, as_reference_gait,
                                     solve_chain_gait)
@@ -152,3 +154,22 @@ def _torque_figure(gait: ChainGait, title: str):
     ax.grid(alpha=0.3)
     fig.tight_layout()
     return fig
+
+
+def chain_reference_gait(path: Path, progress=None) -> Gait:
+    """The reference Gait of a ``chain_gait`` problem file: its NLP solved (after its
+    continuation slopes), the robot's motors as the NLP had them."""
+    prob = load_chain_gait_problem(path)
+    gait = solve_chain_problem(prob, progress)
+    robot = replace(prob.robot, actuated=prob.nlp.actuated or prob.robot.actuated)
+    return as_reference_gait(ChainModel(robot, prob.slope), gait, prob.nlp.step_height)
+
+
+def legs_of(model) -> tuple[list[int], list[int]]:
+    """The indices into ``model.joint_positions``' points of the stance leg with the torso
+    and of the swing leg: the five-link robot's, or a chain's (stance foot to hip, the
+    torso's top, hip to swing foot)."""
+    if not hasattr(model, "spec"):
+        return [0, 1, 2, 3], [2, 4, 5]
+    k, top = len(model.spec.leg), 1 if model.spec.torso else 0
+    return list(range(k + 1 + top)), [k] + list(range(k + 1 + top, model.n + 1 + top))

@@ -13,7 +13,8 @@ from gaitopt.analysis.passive import LimitCycle, PassiveStepMap
 from gaitopt.app import io, plots
 from gaitopt.core.errors import SolverError, SpecError
 from gaitopt.core.tables import Table, apply_overrides, blame_overrides, read_toml
-from gaitopt.model.chain import ChainModel, ChainSpec, load_chain
+from gaitopt.model.chain import ChainModel
+from gaitopt.model.chain_spec import ChainSpec, load_chain
 
 
 @dataclass(frozen=True)

@@ -168,7 +168,7 @@ def _robot_params(top: Table, data: Mapping[str, Any], source: str
     if top.has("params"):
         raise SpecError("give the robot once: [params] or [robot] file, not both",
                         key="robot.file")
-    from gaitopt.model.chain import load_chain
+    from gaitopt.model.chain_spec import load_chain
     from gaitopt.model.robot import five_link_params
     name = top.sub("robot", ("file",)).string("file", required=True)
     path = Path(source).parent / name

@@ -184,7 +184,8 @@ def gait_model(gait: Gait) -> Robot:
     preset."""
     from gaitopt.model.params import BipedParams
     if "robot_record" in gait.info:
-        from gaitopt.model.chain import ChainModel, parse_chain
+        from gaitopt.model.chain import ChainModel
+        from gaitopt.model.chain_spec import parse_chain
         spec = parse_chain({"robot": gait.info["robot_record"]},
                            str(gait.info.get("file", "the gait's robot record")))
         return ChainModel(spec, float(gait.info.get("slope", 0.0)))
@@ -209,6 +210,7 @@ def load_reference_gait(arg: str, progress=None) -> Gait:
                         source=arg)
     from gaitopt.app.passive import problem_kind
     if problem_kind(path) == "chain_gait":
+        from gaitopt.app.chain_gait import chain_reference_gait
         return chain_reference_gait(path, progress)
     spec = load_problem(path)
     if spec.kind == "design":
@@ -222,29 +224,6 @@ def load_reference_gait(arg: str, progress=None) -> Gait:
         raise SolverError(f"{arg}: Ipopt {res.ipopt_status}; worst-violated constraint "
                           f"{res.worst_constraint[0]} ({res.worst_constraint[1]:.3g})")
     return res.gait
-
-
-def chain_reference_gait(path: Path, progress=None) -> Gait:
-    """The reference Gait of a ``chain_gait`` problem file: its NLP solved (after its
-    continuation slopes), the robot's motors as the NLP had them."""
-    from dataclasses import replace
-    from gaitopt.app.chain_gait import load_chain_gait_problem, solve_chain_problem
-    from gaitopt.model.chain import ChainModel
-    from gaitopt.nlp.chain_gait import as_reference_gait
-    prob = load_chain_gait_problem(path)
-    gait = solve_chain_problem(prob, progress)
-    robot = replace(prob.robot, actuated=prob.nlp.actuated or prob.robot.actuated)
-    return as_reference_gait(ChainModel(robot, prob.slope), gait, prob.nlp.step_height)
-
-
-def legs_of(model) -> tuple[list[int], list[int]]:
-    """The indices into ``model.joint_positions``' points of the stance leg with the torso
-    and of the swing leg: the five-link robot's, or a chain's (stance foot to hip, the
-    torso's top, hip to swing foot)."""
-    if not hasattr(model, "spec"):
-        return [0, 1, 2, 3], [2, 4, 5]
-    k, top = len(model.spec.leg), 1 if model.spec.torso else 0
-    return list(range(k + 1 + top)), [k] + list(range(k + 1 + top, model.n + 1 + top))
 
 
 def write_sim_results(out: Path, sim, spec, closed_loop, gif: bool = False) -> dict:
@@ -263,10 +242,11 @@ def write_sim_results(out: Path, sim, spec, closed_loop, gif: bool = False) -> d
     io.save_figure(plots.torques_one_step(sim, min(5, max(1, sim.steps_completed))),
                    out / "torques_one_step.png")
     if gif:
+        from gaitopt.app import chain_gait
         tmp = out / ".walk.gif.tmp.gif"
         plots.walk_animation(sim, closed_loop.model.joint_positions, tmp,
                              label=f"{spec.name}, uncertainty {sim.uncertainty.name}",
-                             legs=legs_of(closed_loop.model))
+                             legs=chain_gait.legs_of(closed_loop.model))
         import os
         os.replace(tmp, out / "walk.gif")
     io.write_json(out / "summary.json", summary)

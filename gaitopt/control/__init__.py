@@ -7,12 +7,14 @@ bound and the sampling condition (:mod:`.smc_design`), the compiled control peri
 chunk of periods and the touchdown (:mod:`.period`), falls, contacts and which contacts
 are heel strikes, and the stance foot's lifts and slips (:mod:`.events`), its contact
 over a run (:mod:`.stance`), the run's settings (:mod:`.settings`), the tracking metrics
-of eq. (5.1) over completed steps (:mod:`.metrics`), the multi-step run that ties them together (:mod:`.closed_loop`) and
+of eq. (5.1) over completed steps (:mod:`.metrics`), the multi-step run that ties them together (:mod:`.closed_loop`), what it
+returns (:mod:`.result`) and
 an adaptive-step reference for its integrator (:mod:`.adaptive`).
 
 May import: ``gaitopt.core``, ``gaitopt.model``.
 """
-from gaitopt.control.closed_loop import ClosedLoop, SimResult, SimulationSettings
+from gaitopt.control.closed_loop import ClosedLoop, SimulationSettings
+from gaitopt.control.result import SimResult
 from gaitopt.control.laws import control_law, gain_vector, parametric_law, reference_function
 from gaitopt.control.smc_design import resolve_eta, sampling_margin
 from gaitopt.control.spec import ControllerSpec, Uncertainty, load_controller, parse_controller

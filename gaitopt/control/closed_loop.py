@@ -18,14 +18,14 @@ from __future__ import annotations
 import functools
 import logging
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
 from gaitopt.control.events import (Contact, classify_contact, contact_loss,
                                     contact_loss_reason, fall_reason, first_stop, ground_gap,
                                     locate_contact_loss, locate_touchdown)
-from gaitopt.control.laws import gain_vector, parametric_law, reference_function
+from gaitopt.control.laws import check_actuation, gain_vector, parametric_law, reference_function
 from gaitopt.control.metrics import metrics
 from gaitopt.control.period import (EVENT_NAMES, build_chunk, build_period, build_push,
                                     build_touchdown, out_rows)
@@ -34,6 +34,7 @@ from gaitopt.control.smc_design import (check_sampling, design_smc, sampling_mar
 from gaitopt.control.settings import SimulationSettings
 from gaitopt.control.spec import ControllerSpec, Push, Sample, Uncertainty
 from gaitopt.control.stance import StanceContactLog
+from gaitopt.control.result import SimResult
 from gaitopt.control.trace import Trace
 from gaitopt.control.stairs import Stairs
 from gaitopt.core import codegen
@@ -43,73 +44,6 @@ from gaitopt.model.robot import Robot
 
 log = logging.getLogger(__name__)
 _FOOT_Y = EVENT_NAMES.index("foot_y")
-
-
-@dataclass(frozen=True)
-class SimResult:
-    """A closed-loop run.
-
-    Attributes:
-        t: sample times [s] (start of every control period, plus each touchdown), (n,).
-        q, dq, tau, q_d: (samples, n) for a robot of n coordinates (the five-link robot:
-            5); error: Σ|e_j| of eq. (5.1) [rad], (samples,).
-        t_ref: the reference's clock at each sample [s].
-        step_start: sample index where each step starts; step_times: heel-strike times.
-        heel_strike_states: pre-impact (q, dq) of every heel strike, (k, 2n).
-        heel_strikes: every accepted heel strike (:class:`~gaitopt.control.events.Contact`).
-        contact: the touchdown that ended the run as a scuff, if it did.
-        steps_completed, fell, fall_reason: outcome.
-        metrics: the summary numbers (see :func:`metrics`).
-        controller, uncertainty: what was simulated.
-        eta: the SMC switching gains used [N m] (None for CTC).
-        wall_time_s: wall time of the loop itself [s].
-        stairs: the stairs walked (:class:`~gaitopt.control.stairs.Stairs`), or None;
-        stance_positions: the stance foot's x along the ground at the start of each step
-            and after the last heel strike [m].
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
-    tau: np.ndarray
-    q_d: np.ndarray
-    error: np.ndarray
-    t_ref: np.ndarray
-    step_start: np.ndarray
-    step_times: np.ndarray
-    heel_strike_states: np.ndarray
-    steps_completed: int
-    fell: bool
-    fall_reason: str
-    controller: str
-    uncertainty: Uncertainty
-    eta: np.ndarray | None
-    wall_time_s: float
-    compiled: bool
-    heel_strikes: tuple = ()
-    contact: Contact | None = None
-    metrics: dict = field(default_factory=dict)
-    stairs: Stairs | None = None
-    stance_positions: np.ndarray = field(default_factory=lambda: np.zeros(1))
-
-
-def check_actuation(robot: Robot, spec: ControllerSpec) -> None:
-    """Refuse a controller the robot's motors cannot realise: computed torque and sliding
-    mode command every coordinate (the stance ankle included), ``hzd_io`` every joint but
-    the ankle (it applies none there)."""
-    if spec.kind == "hzd_io":
-        if not all(robot.actuated[1:]):
-            idle = [j for j, on in zip(robot.joint_names[1:], robot.actuated[1:]) if not on]
-            raise SpecError(f"hzd_io needs a motor at every joint but the ankle; "
-                            f"{robot.name} has none at {', '.join(idle)}",
-                            source=spec.source, key="controller.kind")
-        return
-    if not all(robot.actuated):
-        idle = [j for j, on in zip(robot.joint_names, robot.actuated) if not on]
-        raise SpecError(f"{spec.kind} commands every coordinate, but {robot.name} has no "
-                        f"motor at {', '.join(idle)}: solve its gait with every joint "
-                        "actuated (nlp.actuated = all true) or give the model file "
-                        "actuated = all true", source=spec.source, key="controller.kind")
 
 
 class ClosedLoop:
@@ -200,10 +134,7 @@ class ClosedLoop:
         s, Tf, T_ref = self.settings, self.spec.control_period, self.gait.step_period
         steps = s.steps if steps is None else steps
         gains = self.gains if gains is None else np.asarray(gains, float)
-        if not self.study and (estimate is not None or noise is not None or push is not None):
-            raise ValueError("estimate, noise and push need a study loop (study=True)")
-        if self.study:
-            self._set_study_inputs(steps, estimate, noise)
+        self._set_study_inputs(steps, estimate, noise, push)
         j = 0                                            # control periods so far (noise row)
         q0, dq0, _ = self.gait.sample(0.0)
         x, z, t_ref, t = np.r_[q0, dq0], np.zeros(self.n), 0.0, 0.0
@@ -305,8 +236,13 @@ class ClosedLoop:
         :func:`~gaitopt.control.period.build_touchdown`."""
         return self._touch(x_minus, t_ref)
 
-    def _set_study_inputs(self, steps: int, estimate, noise) -> None:
-        """A study run's estimate and its noise rows (zero past the given ones)."""
+    def _set_study_inputs(self, steps: int, estimate, noise, push) -> None:
+        """A study run's estimate and its noise rows (zero past the given ones); a loop
+        that is not a study's takes none of them."""
+        if not self.study:
+            if estimate is not None or noise is not None or push is not None:
+                raise ValueError("estimate, noise and push need a study loop (study=True)")
+            return
         est = self.estimate if estimate is None else np.asarray(estimate, float)
         rows = self.max_periods(steps) + self.settings.chunk
         NOISE = np.zeros((rows, 2 * self.n))

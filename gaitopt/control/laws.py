@@ -64,6 +64,25 @@ HZD_NOT_IN_STUDIES = ("an hzd_io controller does not run in robustness studies (
                       "study ctc or smc controllers")
 
 
+def check_actuation(robot: Robot, spec: ControllerSpec) -> None:
+    """Refuse a controller the robot's motors cannot realise: computed torque and sliding
+    mode command every coordinate (the stance ankle included), ``hzd_io`` every joint but
+    the ankle (it applies none there)."""
+    if spec.kind == "hzd_io":
+        if not all(robot.actuated[1:]):
+            idle = [j for j, on in zip(robot.joint_names[1:], robot.actuated[1:]) if not on]
+            raise SpecError(f"hzd_io needs a motor at every joint but the ankle; "
+                            f"{robot.name} has none at {', '.join(idle)}",
+                            source=spec.source, key="controller.kind")
+        return
+    if not all(robot.actuated):
+        idle = [j for j, on in zip(robot.joint_names, robot.actuated) if not on]
+        raise SpecError(f"{spec.kind} commands every coordinate, but {robot.name} has no "
+                        f"motor at {', '.join(idle)}: solve its gait with every joint "
+                        "actuated (nlp.actuated = all true) or give the model file "
+                        "actuated = all true", source=spec.source, key="controller.kind")
+
+
 def parametric_law(kind: str, estimated: Robot, torque_limit: float = float("inf"),
                    runtime_model: bool = False, hzd: dict | None = None) -> ca.Function:
     """The control law on the estimated model with its gains as an input (so that one

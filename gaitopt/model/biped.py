@@ -111,16 +111,7 @@ class BipedModel:
         # the chain's support exchange (legs swapped, torso kept) in relative angles: eq. 2.47
         self.R = N_REL @ chain_relabel_matrix(5, torso_index=2) @ M_REL
 
-        # ---- absolute angles (eq. 2.15)
-        th = ca.SX.sym("theta", 5)
-        dth = ca.SX.sym("dtheta", 5)
-        geo_t = body_geometry(th, p)
-        K_t = kinetic_energy(geo_t.coms, th, dth, dth, p)
-        P_t = potential_energy(geo_t.coms, p, self.slope)
-        D_t, h_t, G_t = lagrangian_terms(K_t, P_t, th, dth)
-        self.mass_matrix_theta = ca.Function("mass_matrix_theta", [th], [D_t], ["theta"], ["D"])
-        self.bias_theta = ca.Function("bias_theta", [th, dth], [h_t], ["theta", "dtheta"], ["h"])
-        self.gravity_theta = ca.Function("gravity_theta", [th], [G_t], ["theta"], ["G"])
+        self._absolute_angle_terms()
 
         # ---- relative angles (eq. 2.19): the energies in q, differentiated again
         q = ca.SX.sym("q", 5)
@@ -132,8 +123,6 @@ class BipedModel:
         dtheta_q = ca.mtimes(Mdm, dq)
         geo, K, P, (D, h, G) = _relative_terms(q, dq, p, self.slope)
         self.q_to_theta = ca.Function("q_to_theta", [q], [theta_q], ["q"], ["theta"])
-        self.theta_to_q = ca.Function("theta_to_q", [th], [ca.mtimes(ca.DM(self.N), th)],
-                                      ["theta"], ["q"])
         self.mass_matrix = ca.Function("mass_matrix", [q], [D], ["q"], ["D"])
         self.bias = ca.Function("bias", [q, dq], [h], ["q", "dq"], ["h"])
         self.gravity = ca.Function("gravity", [q], [G], ["q"], ["G"])
@@ -155,6 +144,34 @@ class BipedModel:
         self.potential_energy = ca.Function("potential_energy", [q], [P], ["q"], ["P"])
         self.energy = ca.Function("energy", [q, dq], [K + P], ["q", "dq"], ["V"])
 
+        self._body_points(q, dq, ddq, geo)
+
+        # ---- impact and support exchange (eqs. 2.28-2.47)
+        for name, fn in build_impact_functions(p, self.M, self.R).items():
+            setattr(self, name, fn)
+        self.point_names = POINT_NAMES
+        self._robot_interface()
+        self.build_time_s = time.perf_counter() - t0
+
+    def _absolute_angle_terms(self) -> None:
+        """D, h, G in absolute angles θ (eq. 2.15)."""
+        p = self.params
+        th = ca.SX.sym("theta", 5)
+        dth = ca.SX.sym("dtheta", 5)
+        geo_t = body_geometry(th, p)
+        K_t = kinetic_energy(geo_t.coms, th, dth, dth, p)
+        P_t = potential_energy(geo_t.coms, p, self.slope)
+        D_t, h_t, G_t = lagrangian_terms(K_t, P_t, th, dth)
+        self.mass_matrix_theta = ca.Function("mass_matrix_theta", [th], [D_t], ["theta"], ["D"])
+        self.bias_theta = ca.Function("bias_theta", [th, dth], [h_t], ["theta", "dtheta"], ["h"])
+        self.gravity_theta = ca.Function("gravity_theta", [th], [G_t], ["theta"], ["G"])
+        self.theta_to_q = ca.Function("theta_to_q", [th], [ca.mtimes(ca.DM(self.N), th)],
+                                      ["theta"], ["q"])
+
+    def _body_points(self, q, dq, ddq, geo) -> None:
+        """The swing foot, the joints, the centre of mass, the torso's COM, the stance
+        foot's ground reaction, the hip and the torso's angle."""
+        p = self.params
         foot = geo.points[5]
         self.swing_foot = ca.Function("swing_foot", [q], [foot], ["q"], ["p"])
         self.swing_foot_velocity = ca.Function("swing_foot_velocity", [q, dq],
@@ -178,13 +195,6 @@ class BipedModel:
         # the torso's absolute angle θ3 = q0 - q1 - q2 from the slope's normal (eq. 2.15)
         self.torso_angle = ca.Function("torso_angle", [q], [q[0] - q[1] - q[2]], ["q"],
                                        ["angle"])
-
-        # ---- impact and support exchange (eqs. 2.28-2.47)
-        for name, fn in build_impact_functions(p, self.M, self.R).items():
-            setattr(self, name, fn)
-        self.point_names = POINT_NAMES
-        self._robot_interface()
-        self.build_time_s = time.perf_counter() - t0
 
     def _robot_interface(self) -> None:
         """The names of :class:`gaitopt.model.robot.Robot`: q are the joint angles, tau the

@@ -21,136 +21,13 @@ The five-link thesis chain gives the same absolute-angle matrices as ``BipedMode
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from pathlib import Path
-from typing import Any, Mapping
 
 import casadi as ca
 import numpy as np
 
-from gaitopt.core.errors import SpecError
-from gaitopt.core.tables import Table, read_toml
+from gaitopt.model.chain_spec import ChainSpec
 from gaitopt.model.kinematics import (chain_geometry, chain_relabel_matrix, kinetic_energy,
                                       lagrangian_terms, potential_energy)
-
-
-@dataclass(frozen=True)
-class Link:
-    """One rigid link: mass [kg], inertia about its COM [kg m²], length [m] and the COM's
-    distance from its foot-side joint (torso: from the hip) [m]."""
-
-    name: str
-    m: float
-    I: float
-    l: float
-    c: float
-
-
-@dataclass(frozen=True)
-class ChainSpec:
-    """A planar biped with point feet (schema: ``problems/robots/README.md``).
-
-    Attributes:
-        name: robot name.
-        leg: the links of one leg from the foot to the hip.
-        torso: the link on the hip, or None.
-        hip_mass, foot_mass: point masses at the hip and at each foot [kg].
-        g: gravity [m/s²].
-        source: the model file it came from.
-        actuated: which joints have a motor, the stance ankle first, then each joint
-            between consecutive links (empty: every joint but the ankle).
-        knee_lock: McGeer's knee locks (legs of two links): the stance knee is held
-            straight, the swing knee swings free until it straightens (the knee strike, a
-            plastic impact) and is then held until the heel strike
-            (:mod:`gaitopt.model.knee_lock`).
-    """
-
-    name: str
-    leg: tuple[Link, ...]
-    torso: Link | None = None
-    hip_mass: float = 0.0
-    foot_mass: float = 0.0
-    g: float = 9.81
-    source: str = ""
-    actuated: tuple[bool, ...] = ()
-    knee_lock: bool = False
-
-    @property
-    def links(self) -> tuple[Link, ...]:
-        """Stance leg (foot to hip), torso, swing leg (hip to foot)."""
-        return self.leg + ((self.torso,) if self.torso else ()) + tuple(reversed(self.leg))
-
-    @property
-    def n(self) -> int:
-        return len(self.links)
-
-    @property
-    def total_mass(self) -> float:
-        return (2 * sum(k.m for k in self.leg) + (self.torso.m if self.torso else 0.0)
-                + self.hip_mass + 2 * self.foot_mass)
-
-    @property
-    def leg_length(self) -> float:
-        return sum(k.l for k in self.leg)
-
-    def as_dict(self) -> dict[str, Any]:
-        d = {"name": self.name, "g": self.g, "hip_mass": self.hip_mass,
-             "foot_mass": self.foot_mass,
-             "leg": [vars(k).copy() for k in self.leg]}
-        if self.torso:
-            d["torso"] = vars(self.torso).copy()
-        if self.knee_lock:
-            d["knee_lock"] = True
-        if self.actuated:
-            d["actuated"] = list(self.actuated)
-        return d
-
-
-def _link(t: Table, name: str, torso: bool = False) -> Link:
-    lk = Link(name=t.string("name", name), m=t.number("m", required=True, minimum=0.0),
-              I=t.number("I", 0.0, minimum=0.0), l=t.number("l", required=True, positive=True),
-              c=t.number("c", required=True, minimum=0.0))
-    if lk.c > lk.l:
-        raise SpecError(f"the COM distance c = {lk.c} m lies beyond the link (l = {lk.l} m)",
-                        key=f"{t.path}.c")
-    return lk
-
-
-def parse_chain(data: Mapping[str, Any], source: str = "<robot>") -> ChainSpec:
-    """A model file's ``[robot]`` table, validated."""
-    try:
-        top = Table(data, "", ("robot",))
-        if not top.has("robot"):
-            raise SpecError("missing; a model file needs a [robot] table", key="robot")
-        r = top.sub("robot", ("name", "description", "g", "leg", "torso", "hip_mass",
-                              "foot_mass", "reference", "actuated", "knee_lock"))
-        legs = r.data.get("leg")
-        if not isinstance(legs, list) or not 1 <= len(legs) <= 4:
-            raise SpecError("expected 1 to 4 [[robot.leg]] tables (links from the foot to "
-                            "the hip)", key="robot.leg")
-        keys = ("name", "m", "I", "l", "c")
-        leg = tuple(_link(Table(x, f"robot.leg[{i}]", keys), f"leg{i + 1}")
-                    for i, x in enumerate(legs))
-        torso = _link(r.sub("torso", keys), "torso", True) if r.has("torso") else None
-        spec = ChainSpec(name=r.string("name", Path(source).stem), leg=leg, torso=torso,
-                         hip_mass=r.number("hip_mass", 0.0, minimum=0.0),
-                         foot_mass=r.number("foot_mass", 0.0, minimum=0.0),
-                         g=r.number("g", 9.81, positive=True), source=source)
-        act = r.data.get("actuated", [])
-        if act and (not isinstance(act, list) or len(act) != spec.n
-                    or not all(isinstance(a, bool) for a in act)):
-            raise SpecError(f"expected {spec.n} true/false values: the stance ankle, then "
-                            f"the {spec.n - 1} joints between consecutive links (stance leg "
-                            "from the foot, [torso,] swing leg from the hip)",
-                            key="robot.actuated")
-        spec = replace(spec, actuated=tuple(act), knee_lock=r.boolean("knee_lock", False))
-        if spec.knee_lock and len(spec.leg) != 2:
-            raise SpecError(f"knee locks need legs of two links (shank, thigh); this leg has "
-                            f"{len(spec.leg)}", key="robot.knee_lock")
-        if spec.total_mass <= 0:
-            raise SpecError("the robot has no mass", key="robot.leg")
-        return spec
-    except SpecError as exc:
-        raise exc.with_source(source) from None
 
 
 def _knee_matrix(spec: ChainSpec) -> np.ndarray:
@@ -177,20 +54,6 @@ def joint_map(model: ChainModel) -> tuple[ca.Function, np.ndarray]:
     phi = ca.vertcat(alpha[0], *[alpha[k + 1] - alpha[k] for k in range(n - 1)])
     B = np.array(ca.DM(ca.jacobian(phi, th))).T
     return ca.Function("chain_joint_angles", [th], [phi]), B
-
-
-def load_chain(path) -> ChainSpec:
-    """Read and validate a model file (``problems/robots/NAME.toml``)."""
-    return parse_chain(read_toml(path, "model file"), str(path))
-
-
-def thesis_chain() -> ChainSpec:
-    """The thesis's five-link biped as a chain (Table 5.1, links 1, 5 shank; 2, 4 thigh)."""
-    from gaitopt.model.params import BipedParams
-    p = BipedParams.thesis()
-    leg = (Link("shank", p.m[0], p.I[0], p.l[0], p.d[0]),
-           Link("thigh", p.m[1], p.I[1], p.l[1], p.d[1]))
-    return ChainSpec("thesis", leg, Link("torso", p.m[2], p.I[2], p.l[2], p.d[2]), g=p.g)
 
 
 @dataclass(frozen=True)
@@ -232,46 +95,61 @@ class ChainModel:
 
     def __init__(self, spec: ChainSpec, slope: float = 0.0):
         self.spec, self.slope = spec, float(slope)
-        n = spec.n
-        self.n = n
+        n = self.n = spec.n
         th, dth = ca.SX.sym("theta", n), ca.SX.sym("dtheta", n)
-        base, dbase = ca.SX.sym("base", 2), ca.SX.sym("dbase", 2)
+        base = ca.SX.sym("base", 2)
         pts, coms, masses, inert = self._geometry(th, base)
-
         mass = _Masses(tuple(masses), tuple(inert), spec.g)
 
         def energies(x, dx, dtheta):
             """K and P of the five-link model's derivation (eqs. 2.7, 2.8), for this chain."""
             return (kinetic_energy(coms, x, dx, dtheta, mass),
                     potential_energy(coms, mass, self.slope))
+        at_origin = lambda e: ca.substitute(e, base, ca.DM.zeros(2))   # the stance foot
         # single support: stance foot pinned at the origin; D, h, G by AD (eqs. 2.14, 2.15)
-        K, P = energies(th, dth, dth)
-        K, P = (ca.substitute(e, base, ca.DM.zeros(2)) for e in (K, P))
+        K, P = (at_origin(e) for e in energies(th, dth, dth))
+        self._single_support(th, dth, K, P)
+        self._body_points(th, dth, [at_origin(v) for v in pts], [at_origin(c) for c in coms],
+                          masses, inert)
+        self._impact(th, dth, base, pts[-1], energies)
+        self._robot_interface()
+
+    def _single_support(self, th, dth, K, P) -> None:
+        """D, h, G and the dynamics' Functions from the energies (eqs. 2.14, 2.15, 2.19)."""
+        n = self.n
         D, h, G = lagrangian_terms(K, P, th, dth)
-        tau = ca.SX.sym("tau", n)
+        tau, ddth = ca.SX.sym("tau", n), ca.SX.sym("ddtheta", n)
         self.mass_matrix = ca.Function("chain_mass_matrix", [th], [D], ["theta"], ["D"])
         self.bias = ca.Function("chain_bias", [th, dth], [h], ["theta", "dtheta"], ["h"])
         self.gravity = ca.Function("chain_gravity", [th], [G], ["theta"], ["G"])
         self.forward_dynamics = ca.Function(
             "chain_forward_dynamics", [th, dth, tau], [_scaled_solve(D, tau - h - G)],
             ["theta", "dtheta", "tau"], ["ddtheta"])
+        self.inverse_dynamics = ca.Function("chain_inverse_dynamics", [th, dth, ddth],
+                                            [ca.mtimes(D, ddth) + h + G],
+                                            ["theta", "dtheta", "ddtheta"], ["tau"])
         self.energy = ca.Function("chain_energy", [th, dth], [K + P], ["theta", "dtheta"], ["E"])
-        foot = ca.substitute(pts[-1], base, ca.DM.zeros(2))
-        hip = ca.substitute(pts[len(spec.leg)], base, ca.DM.zeros(2))
+        self.kinetic_energy = ca.Function("chain_kinetic_energy", [th, dth], [K],
+                                          ["theta", "dtheta"], ["K"])
+        self.potential_energy = ca.Function("chain_potential_energy", [th], [P], ["theta"],
+                                            ["P"])
+
+    def _body_points(self, th, dth, pts, coms, masses, inert) -> None:
+        """The feet, hip and joints, the centre of mass, the stance foot's ground reaction
+        (Newton for the body: F = m (a_com - g), gravity g (sin γ, -cos γ) in the slope's
+        frame), the torso's angle (0 without one), where a push acts (the torso's COM, else
+        the hip) and the angular momentum about a point (Σ r × m v + I ω)."""
+        spec, n, k = self.spec, self.n, len(self.spec.leg)
+        foot, hip = pts[-1], pts[k]
         self.swing_foot = ca.Function("chain_swing_foot", [th], [foot], ["theta"], ["p"])
         self.swing_foot_velocity = ca.Function("chain_swing_foot_velocity", [th, dth],
                                                [ca.jtimes(foot, th, dth)], ["theta", "dtheta"],
                                                ["v"])
         self.hip = ca.Function("chain_hip", [th], [hip], ["theta"], ["p"])
-        self.joint_points = ca.Function(
-            "chain_joint_points", [th], [ca.substitute(ca.horzcat(*pts), base, ca.DM.zeros(2))],
-            ["theta"], ["P"])
-        # the whole robot's centre of mass and the stance foot's ground reaction (Newton
-        # for the body: F = m (a_com - g), gravity g (sin γ, -cos γ) in the slope's frame)
-        ddth = ca.SX.sym("ddtheta", n)
-        total = sum(masses)
-        com = sum(m * ca.substitute(c, base, ca.DM.zeros(2)) for c, m in zip(coms, masses))
-        com = com / total
+        self.joint_points = ca.Function("chain_joint_points", [th], [ca.horzcat(*pts)],
+                                        ["theta"], ["P"])
+        ddth, total = ca.SX.sym("ddtheta", n), sum(masses)
+        com = sum(m * c for c, m in zip(coms, masses)) / total
         com_a = ca.jtimes(ca.jtimes(com, th, dth), th, dth) + ca.jtimes(
             ca.jtimes(com, th, dth), dth, ddth)
         grav = spec.g * ca.vertcat(np.sin(self.slope), -np.cos(self.slope))
@@ -279,37 +157,31 @@ class ChainModel:
         self.stance_force = ca.Function("chain_stance_force", [th, dth, ddth],
                                         [total * (com_a - grav)],
                                         ["theta", "dtheta", "ddtheta"], ["F"])
-        self.inverse_dynamics = ca.Function("chain_inverse_dynamics", [th, dth, ddth],
-                                            [ca.mtimes(D, ddth) + h + G],
-                                            ["theta", "dtheta", "ddtheta"], ["tau"])
-        k = len(spec.leg)
-        # the torso's angle from the slope's normal (0 for a robot without one) and the
-        # point a push acts on: the torso's COM, else the hip
         self.torso_angle = ca.Function("chain_torso_angle", [th],
                                        [th[k] if spec.torso else ca.SX(0)], ["theta"],
                                        ["angle"])
-        self.torso_com = ca.Function(
-            "chain_torso_com", [th],
-            [ca.substitute(coms[k] if spec.torso else pts[k], base, ca.DM.zeros(2))],
-            ["theta"], ["c"])
-        # angular momentum about a point (single support): Σ r × m v + I ω
+        self.torso_com = ca.Function("chain_torso_com", [th],
+                                     [coms[k] if spec.torso else pts[k]], ["theta"], ["c"])
         point = ca.SX.sym("point", 2)
         L = 0
         for c, m in zip(coms, masses):
-            cc = ca.substitute(c, base, ca.DM.zeros(2))
-            v = ca.jtimes(cc, th, dth)
-            r = cc - point
+            v, r = ca.jtimes(c, th, dth), c - point
             L += m * (r[0] * v[1] - r[1] * v[0])
         for i, I in enumerate(inert):
             L += I * self.omega_sign(i) * dth[i]
         self.angular_momentum = ca.Function("chain_angular_momentum", [th, dth, point], [L],
                                             ["theta", "dtheta", "point"], ["L"])
-        # impact: the free chain (θ, base), plastic contact at the swing foot (eq. 2.46)
+
+    def _impact(self, th, dth, base, swing_foot, energies) -> None:
+        """The plastic impact of the free chain (θ, base) at the swing foot (eq. 2.46), its
+        KKT equations, and the support exchange (eq. 2.47)."""
+        n = self.n
+        dbase = ca.SX.sym("dbase", 2)
         xa, dxa = ca.vertcat(th, base), ca.vertcat(dth, dbase)
         Ka, _ = energies(xa, dxa, dth)
         Da, _ = ca.hessian(Ka, dxa)
         Da = ca.substitute(0.5 * (Da + Da.T), base, ca.DM.zeros(2))
-        Ja = ca.substitute(ca.jacobian(pts[-1], xa), base, ca.DM.zeros(2))
+        Ja = ca.substitute(ca.jacobian(swing_foot, xa), base, ca.DM.zeros(2))
         kkt = ca.blockcat([[Da, -Ja.T], [Ja, ca.SX.zeros(2, 2)]])
         rhs = ca.vertcat(ca.mtimes(Da, ca.vertcat(dth, 0, 0)), ca.SX.zeros(2))
         # the KKT system is solved numerically (LU with partial pivoting, differentiable):
@@ -332,10 +204,6 @@ class ChainModel:
             "chain_impact_residual", [th, dth, dxa_p, Fv],
             [ca.mtimes(K_s, ca.vertcat(dxa_p, Fv)) - r_s],
             ["theta", "dtheta_minus", "dtheta_a_plus", "F"], ["r"])
-        self.kinetic_energy = ca.Function("chain_kinetic_energy", [th, dth], [K],
-                                          ["theta", "dtheta"], ["K"])
-        self.potential_energy = ca.Function("chain_potential_energy", [th], [P], ["theta"],
-                                            ["P"])
         R = ca.DM(self.relabel_matrix())
         self.relabel = ca.Function("chain_relabel", [th, dth],
                                    [ca.mtimes(R, th), ca.mtimes(R, dth)], ["theta", "dtheta"],
@@ -343,7 +211,6 @@ class ChainModel:
         self.transition = ca.Function("chain_transition", [thm, dthm],
                                       [ca.mtimes(R, thm), ca.mtimes(R, dth_plus)],
                                       ["theta", "dtheta_minus"], ["theta_plus", "dtheta_plus"])
-        self._robot_interface()
 
     def _robot_interface(self) -> None:
         """The names of :class:`gaitopt.model.robot.Robot`, as BipedModel has them: the

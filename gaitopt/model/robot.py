@@ -46,7 +46,8 @@ import numpy as np
 from gaitopt.core.errors import SpecError
 from gaitopt.core.tables import read_toml
 from gaitopt.model.biped import BipedModel
-from gaitopt.model.chain import ChainModel, ChainSpec, parse_chain
+from gaitopt.model.chain import ChainModel
+from gaitopt.model.chain_spec import ChainSpec, parse_chain
 from gaitopt.model.params import BipedParams
 
 

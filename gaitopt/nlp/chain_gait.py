@@ -216,7 +216,7 @@ def as_reference_gait(model: ChainModel, gait: ChainGait, step_height: float = 0
     """The chain gait as the :class:`~gaitopt.core.gait.Gait` every later layer walks (the
     closed loop, the step map): the NLP's own (q = θ, the chain's absolute angles; tau the
     joint torques; its fine grid), carrying the robot (``robot_record``: its model-file
-    record, :meth:`~gaitopt.model.chain.ChainSpec.as_dict`, motors as the NLP had them;
+    record, :meth:`~gaitopt.model.chain_spec.ChainSpec.as_dict`, motors as the NLP had them;
     ``gait.npz`` keeps it), ``slope`` and ``step_height``."""
     ref = gait.reference
     if ref is None:

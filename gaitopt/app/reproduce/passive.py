@@ -206,7 +206,8 @@ def _chain_gaits(ctx: ReproduceContext) -> None:
     from gaitopt.control.closed_loop import ClosedLoop
     from gaitopt.control.settings import SimulationSettings
     from gaitopt.control.spec import ControllerSpec
-    from gaitopt.model.chain import ChainModel, load_chain
+    from gaitopt.model.chain import ChainModel
+    from gaitopt.model.chain_spec import load_chain
     from gaitopt.nlp.chain_gait import ChainGaitSpec, as_reference_gait, solve_chain_gait
     rep, rows, result = ctx.report, [], {}
     # each robot on level ground and down 0.05 rad (the kneed walker's file goes down)
