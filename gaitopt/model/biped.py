@@ -207,6 +207,7 @@ class BipedModel:
         self.input_matrix = np.eye(5)[:, [j for j, on in enumerate(self.actuated) if on]]
         self.joint_matrix = np.eye(5)              # joint torques are the generalised forces
         self.g = self.params.g
+        self.leg_length, self.total_mass = self.params.leg_length, self.params.total_mass
         self.knee_matrix = np.eye(5)[[1, 4]]       # the knees q1, q4
         x, dx = ca.SX.sym("q", 5), ca.SX.sym("dq", 5)
         self.joint_velocity = ca.Function("joint_velocity", [x, dx], [dx], ["q", "dq"],
@@ -236,14 +237,6 @@ class BipedModel:
         """``dynamics_terms(q, dq, params) -> (D, h, G)`` with :meth:`parameter_vector` as
         an input (:func:`dynamics_terms_function`)."""
         return dynamics_terms_function(self.params.g, self.slope)
-
-    @property
-    def leg_length(self) -> float:
-        return self.params.leg_length
-
-    @property
-    def total_mass(self) -> float:
-        return self.params.total_mass
 
     # -------------------------------------------------------------- numerics
     def functions(self) -> dict[str, ca.Function]:

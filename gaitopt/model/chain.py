@@ -233,6 +233,7 @@ class ChainModel:
         self.M = self.N = np.eye(self.n)
         self.R = self.relabel_matrix()
         self.g = spec.g
+        self.leg_length, self.total_mass = self.spec.leg_length, self.spec.total_mass
         self.knee_matrix = _knee_matrix(spec)
         x, dx, ddx, u = (ca.SX.sym(k, self.n) for k in ("theta", "dtheta", "ddtheta", "u"))
         Bd = ca.DM(B)
@@ -297,14 +298,6 @@ class ChainModel:
         D, h, G = lagrangian_terms(K, P, th, dth)
         return ca.Function("chain_dynamics_terms", [th, dth, pv], [D, h, G],
                            ["theta", "dtheta", "params"], ["D", "h", "G"])
-
-    @property
-    def leg_length(self) -> float:
-        return self.spec.leg_length
-
-    @property
-    def total_mass(self) -> float:
-        return self.spec.total_mass
 
     # ----------------------------------------------------------- geometry
     def omega_sign(self, i: int) -> float:
