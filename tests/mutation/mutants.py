@@ -408,8 +408,7 @@ MUTANTS: tuple[Mutant, ...] = (
            "a chain robot's ground reaction without its weight: the loop's contact checks "
            "see a foot that never pushes"),
     Mutant("chain_hip_height_from_the_wrong_point", "gaitopt/model/chain.py",
-           "hip = ca.substitute(pts[len(spec.leg)], base, ca.DM.zeros(2))",
-           "hip = ca.substitute(pts[len(spec.leg) - 1], base, ca.DM.zeros(2))",
+           "foot, hip = pts[-1], pts[k]", "foot, hip = pts[-1], pts[k - 1]",
            ("tests/test_one_loop.py",), "the hip-height fall check on a knee"),
     Mutant("last_short_batch_dropped", "gaitopt/analysis/study_runner.py",
            "for i in range(0, len(samples), size)]",
