@@ -374,3 +374,35 @@ def test_ctrl_c_cancels_a_dask_study_and_leaves_no_folder(tmp_path, gait_file):
     assert "Traceback" not in err, err[-4000:]
     assert not out.exists()
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith((".partial", ".old"))] == []
+
+
+def test_the_upstream_sync_cancel_traceback_is_dropped_and_nothing_else():
+    """distributed's sync() cancels a call it had not started with a NameError when a
+    Ctrl-C lands in the wrong instant (tornado logs it with a traceback); the filter drops
+    exactly that record: the same NameError from elsewhere, other errors and plain records
+    pass."""
+    import logging
+    import sys
+    from gaitopt.analysis.study_runner import _SyncCancelBugFilter
+
+    def raised(filename: str):
+        src = ("def outer():\n    future: int\n    def cancel():\n        return future\n"
+               "    return cancel\n")
+        ns: dict = {}
+        exec(compile(src, filename, "exec"), ns)
+        try:
+            ns["outer"]()()
+        except NameError:
+            return sys.exc_info()
+
+    def record(exc_info):
+        return logging.LogRecord("tornado.application", logging.ERROR, "x", 1,
+                                 "Exception in callback", (), exc_info)
+    f = _SyncCancelBugFilter()
+    assert not f.filter(record(raised("/site-packages/distributed/utils.py")))
+    assert f.filter(record(raised("/site-packages/gaitopt/analysis/x.py")))
+    try:
+        raise ValueError("'future'")
+    except ValueError:
+        assert f.filter(record(sys.exc_info()))
+    assert f.filter(record(None))

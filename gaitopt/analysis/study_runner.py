@@ -12,8 +12,10 @@ either.  ``walks_per_second`` is walks over the wall time of the walking alone.
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import time
+import traceback
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -123,6 +125,32 @@ def _client(workers: int, scheduler: str | None):
     return Client(cluster), cluster
 
 
+def _is_sync_cancel_bug(record: logging.LogRecord) -> bool:
+    """Whether a log record is distributed's ``sync()`` failing to cancel a call that had
+    not started: a Ctrl-C in the instant before it assigns ``future`` makes its ``cancel``
+    callback raise NameError (distributed 2026.11, ``distributed/utils.py``), which
+    tornado logs with a traceback.  Nothing was running, so nothing is lost."""
+    exc = record.exc_info[1] if record.exc_info else None
+    return (isinstance(exc, NameError) and "'future'" in str(exc)
+            and exc.__traceback__ is not None
+            and any(f.filename.endswith(("distributed/utils.py", "distributed\\utils.py"))
+                    for f in traceback.extract_tb(exc.__traceback__)))
+
+
+class _SyncCancelBugFilter(logging.Filter):
+    """Drops :func:`_is_sync_cancel_bug` records from tornado's callback log: a Ctrl-C must
+    end a study with one line, not an upstream traceback."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not _is_sync_cancel_bug(record)
+
+
+def _quiet_sync_cancel_bug() -> None:
+    log = logging.getLogger("tornado.application")
+    if not any(isinstance(f, _SyncCancelBugFilter) for f in log.filters):
+        log.addFilter(_SyncCancelBugFilter())
+
+
 def run_dask(recipes: Sequence[LoopRecipe], samples: Sequence[Sample], steps: int,
              batch: int, workers: int, scheduler: str | None = None,
              progress: Callable[[int, int], None] | None = None) -> StudyRun:
@@ -130,6 +158,7 @@ def run_dask(recipes: Sequence[LoopRecipe], samples: Sequence[Sample], steps: in
     at ``scheduler``.  Ctrl-C cancels the outstanding batches and closes the cluster."""
     from distributed import as_completed
     t0 = time.perf_counter()
+    _quiet_sync_cancel_bug()
     client, cluster = _client(workers, scheduler)
     futures = []
     try:
