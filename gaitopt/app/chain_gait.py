@@ -15,6 +15,7 @@ from gaitopt.core.errors import SolverError, SpecError
 from gaitopt.core.gait import Gait
 from gaitopt.core.tables import blame_overrides
 from gaitopt.nlp.collocation import SCHEMES
+from gaitopt.model.biped import BipedModel
 from gaitopt.model.chain import ChainModel
 from gaitopt.model.chain_spec import ChainSpec
 from gaitopt.core.gait_file import gait_arrays
@@ -169,7 +170,7 @@ def legs_of(model) -> tuple[list[int], list[int]]:
     """The indices into ``model.joint_positions``' points of the stance leg with the torso
     and of the swing leg: the five-link robot's, or a chain's (stance foot to hip, the
     torso's top, hip to swing foot)."""
-    if not hasattr(model, "spec"):
+    if isinstance(model, BipedModel):
         return [0, 1, 2, 3], [2, 4, 5]
     k, top = len(model.spec.leg), 1 if model.spec.torso else 0
     return list(range(k + 1 + top)), [k] + list(range(k + 1 + top, model.n + 1 + top))

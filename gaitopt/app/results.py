@@ -178,13 +178,13 @@ THESIS_TRACKING = {"ctc": {"none": 0.0331, "40": 0.0386, "200": 0.049},
 def robot_record(model) -> dict:
     """The robot a run walked, as plain data: the five-link robot's parameters (m, I, l, d,
     g), or a chain's model-file record."""
-    return model.params.as_dict() if hasattr(model, "params") else model.spec.as_dict()
+    return model.params.as_dict() if isinstance(model, BipedModel) else model.spec.as_dict()
 
 
 def sim_summary(sim, spec, closed_loop) -> dict:
     m = sim.metrics
     thesis = (THESIS_TRACKING.get(spec.kind, {}).get(sim.uncertainty.name)
-              if hasattr(closed_loop.model, "params") else None)   # the thesis robot only
+              if isinstance(closed_loop.model, BipedModel) else None)   # the thesis robot only
     return {
         "controller": spec.name,
         "uncertainty": sim.uncertainty.as_dict(),

@@ -20,6 +20,7 @@ from gaitopt.control.closed_loop import SimulationSettings
 from gaitopt.control.spec import ControllerSpec, Uncertainty
 from gaitopt.core.errors import SpecError
 from gaitopt.core.gait import Gait
+from gaitopt.model.biped import BipedModel
 
 
 def recipes_for(specs: Sequence[ControllerSpec], gait: Gait, study: StudySpec,
@@ -34,7 +35,7 @@ def recipes_for(specs: Sequence[ControllerSpec], gait: Gait, study: StudySpec,
                         "[controller] name", key="controller.name")
     model = gait_model(gait)
     settings = settings or SimulationSettings()
-    robot = model.params if hasattr(model, "params") else model.spec
+    robot = model.params if isinstance(model, BipedModel) else model.spec
     return [LoopRecipe(s, gait, robot, s.uncertainty if study.design_case == "controller"
                        else Uncertainty.case(study.design_case), settings, model.slope)
             for s in specs]

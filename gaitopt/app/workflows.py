@@ -233,7 +233,7 @@ def write_sim_results(out: Path, sim, spec, closed_loop, gif: bool = False) -> d
                  step_times=sim.step_times, heel_strike_states=sim.heel_strike_states)
     label = f"{spec.name}, uncertainty {sim.uncertainty.name}"
     names = closed_loop.model.coordinate_names
-    five = closed_loop.model.n == 5 and names[0] == "q0"
+    five = isinstance(closed_loop.model, BipedModel)
     for j in range(closed_loop.model.n):
         io.save_figure(plots.tracking_joint(sim, j, f"{label}: {names[j]}",
                                             None if five else names[j]), out / f"q{j}.png")
@@ -309,7 +309,7 @@ def run_compare(specs, gait: Gait, cases, out: Path, steps: int | None = None,
 
 def section_text(model) -> str:
     """What the Poincaré section of ``gaitopt stability`` is, in the robot's coordinates."""
-    five = model.coordinate_names[0] == "q0"
+    five = isinstance(model, BipedModel)
     coords = ("(q0..q4, dq0..dq4) in relative angles" if five else
               f"({', '.join(model.coordinate_names)} and their rates) in absolute angles")
     return (f"just after impact and relabelling; state {coords}; the reference clock "

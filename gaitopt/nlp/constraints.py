@@ -18,6 +18,7 @@ from typing import Any, Callable
 import casadi as ca
 import numpy as np
 
+from gaitopt.model.biped import BipedModel
 from gaitopt.model.robot import Robot
 from gaitopt.nlp.collocation import CollocationLayout
 from gaitopt.nlp.spec import NLPSpec
@@ -255,7 +256,7 @@ def joint_speeds(t: Transcription) -> list[Group]:
 def _theta3(t: Transcription):
     """The torso's angle at the points (the five-link robot's θ3 = q0 − q1 − q2)."""
     q = t.v["q"]
-    if t.model.coordinate_names[0] == "q0":
+    if isinstance(t.model, BipedModel):
         return q[0, :] - q[1, :] - q[2, :]
     return t.model.torso_angle.map(t.layout.n_points)(q)
 
