@@ -19,7 +19,7 @@ from gaitopt.model.biped import BipedModel
 from gaitopt.model.chain import ChainModel
 from gaitopt.model.chain_spec import ChainSpec
 from gaitopt.core.gait_file import gait_arrays
-from gaitopt.nlp.chain_gait import (ChainGait, ChainGaitSpec, as_reference_gait,
+from gaitopt.nlp.chain_gait import (ChainGait, ChainGaitSpec, as_reference_gait, motors,
                                     solve_chain_gait)
 
 matplotlib.use("Agg")
@@ -78,10 +78,7 @@ def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
             hzd=n.boolean("hzd", False),
             bezier_degree=n.integer("bezier_degree", 5, minimum=2, maximum=12),
             step_height=t.number("step_height", 0.0, minimum=-0.3, maximum=0.3))
-        if spec.hzd and actuated and tuple(actuated) != (False,) + (True,) * (robot.n - 1):
-            raise SpecError("an HZD gait has no ankle motor and a motor at every other joint: "
-                            f"actuated = [false{', true' * (robot.n - 1)}] (or leave it out)",
-                            key="nlp.actuated")
+        motors(spec, robot.actuated, robot.n)            # an HZD gait's, before any work
         if not spec.period_max > spec.period_min:
             raise SpecError("must be > period_min", key="nlp.period_max")
         cont = n.numbers("continuation", (), minimum=-0.3, longest=20) \

@@ -11,7 +11,7 @@ hybrid model, sized by the robot):
 * dynamics D(θ) θ̈ + h + G = B u at every point (eq. 2.19), B the map from joint torques
   to generalised forces (a joint's torque acts on the relative angle of its two links);
   joints without a motor have u = 0;
-* collocation of (θ, θ̇)' = (θ̇, θ̈) (trapezoidal by default, any scheme of the NLP);
+* collocation of (θ, θ̇)' = (θ̇, θ̈) (Hermite-Simpson by default, any scheme of the NLP);
 * heel strike at T: the swing foot on the ground (or the stair) and descending;
 * the plastic impact as its KKT equations (eq. 2.46) with a positive normal impulse inside
   the friction cone and the old stance foot lifting off; periodicity through it and the
@@ -95,20 +95,27 @@ class ChainGait:
     success: bool
     objective: float
     step_length: float
-    reference: Gait | None = field(default=None, repr=False, compare=False)
+    reference: Gait = field(repr=False, compare=False)
+
+
+def motors(spec: ChainGaitSpec, robot_motors: tuple[bool, ...], n: int) -> tuple[bool, ...]:
+    """The motors a chain problem solves with: its own, else the model file's, else every
+    joint but the ankle; checked against the problem (n entries; an HZD gait has none at
+    the ankle and one at every other joint: SpecError naming ``nlp.actuated``)."""
+    actuated = tuple(spec.actuated or robot_motors or (False,) + (True,) * (n - 1))
+    if len(actuated) != n:
+        raise ValueError(f"actuated needs {n} entries (ankle, then {n - 1} joints)")
+    if spec.hzd and actuated != (False,) + (True,) * (n - 1):
+        raise SpecError("an HZD gait has no ankle motor and a motor at every other joint: "
+                        f"actuated = [false{', true' * (n - 1)}] (or leave it out)",
+                        key="nlp.actuated")
+    return actuated
 
 
 def nlp_spec(model: ChainModel, spec: ChainGaitSpec) -> NLPSpec:
     """The gait NLP's settings for a chain problem: its targets, bounds and scheme; knees
     never hyperextended; the physical contact of the five-link problems (friction 0.8)."""
-    actuated = spec.actuated or model.spec.actuated or (False,) + (True,) * (model.n - 1)
-    if len(actuated) != model.n:
-        raise ValueError(f"actuated needs {model.n} entries (ankle, then {model.n - 1} "
-                         "joints)")
-    if spec.hzd and tuple(actuated) != (False,) + (True,) * (model.n - 1):
-        raise SpecError("an HZD gait has no ankle motor and a motor at every other joint "
-                        f"(actuated = [false{', true' * (model.n - 1)}])",
-                        key="nlp.actuated")
+    actuated = motors(spec, model.spec.actuated, model.n)
     return NLPSpec(intervals=spec.intervals, scheme=spec.scheme, step_length=spec.step_length,
                    speed=spec.speed, period_min=spec.period_min, period_max=spec.period_max,
                    torque_max=spec.torque_max, joint_speed_max=50.0, knee_min=0.0,
@@ -122,9 +129,9 @@ def nlp_spec(model: ChainModel, spec: ChainGaitSpec) -> NLPSpec:
 def build_chain_nlp(model: ChainModel, spec: ChainGaitSpec, verbose: bool = False
                     ) -> GaitNLP:
     """The gait NLP of ``model`` (its motors those of ``spec``, else its file's)."""
-    actuated = spec.actuated or model.spec.actuated
-    if actuated and tuple(actuated) != tuple(model.actuated):
-        model = ChainModel(replace(model.spec, actuated=tuple(actuated)), model.slope)
+    actuated = motors(spec, model.spec.actuated, model.n)
+    if actuated != tuple(model.actuated):
+        model = ChainModel(replace(model.spec, actuated=actuated), model.slope)
     return GaitNLP(model, nlp_spec(model, spec), "hzd" if spec.hzd else "dynamic",
                    verbose=verbose)
 
@@ -148,8 +155,6 @@ def gait_guess(nlp: GaitNLP, gait: ChainGait) -> np.ndarray:
     """A solved gait of the same robot (e.g. on a nearby slope: continuation) as the first
     iterate: its mesh values on the same mesh (torques included), else resampled."""
     ref = gait.reference
-    if ref is None:
-        raise ValueError("a ChainGait without the NLP's Gait (solve it with solve_chain_gait)")
     if len(ref.t) == nlp.layout.n_points:
         return pack_with_dynamics(nlp, ref.step_period, ref.q, ref.dq, ref.ddq, tau=ref.tau)
     return guess_from_gait(nlp, ref)
@@ -218,10 +223,7 @@ def as_reference_gait(model: ChainModel, gait: ChainGait, step_height: float = 0
     joint torques; its fine grid), carrying the robot (``robot_record``: its model-file
     record, :meth:`~gaitopt.model.chain_spec.ChainSpec.as_dict`, motors as the NLP had them;
     ``gait.npz`` keeps it), ``slope`` and ``step_height``."""
-    ref = gait.reference
-    if ref is None:
-        raise ValueError("a ChainGait without the NLP's Gait (solve it with solve_chain_gait)")
-    return replace(ref, source="chain_nlp",
-                   info={**ref.info, "robot_record": model.spec.as_dict(),
+    return replace(gait.reference, source="chain_nlp",
+                   info={**gait.reference.info, "robot_record": model.spec.as_dict(),
                          "slope": model.slope, "step_height": step_height,
                          "ipopt_status": gait.status, "objective": gait.objective})
