@@ -41,6 +41,10 @@ class StabilityResult:
             Jacobian of 1e-18 (computed torque shrinks a disturbance that fast) is below
             the rounding of P divided by the step.
         wall_time_s: Newton + multipliers [s] (no code generation or compilation).
+        extra: ``fd_recheck_step``, ``fd_recheck_absolute_error`` and
+            ``fd_recheck_relative_error`` when differences of ``fd_step`` did not confirm a
+            Jacobian of some size (max |DP| >= 1e-3) and were repeated with a 100x smaller
+            step (P can have a kink within the first step).
     """
 
     fixed_point: np.ndarray
@@ -127,17 +131,19 @@ def analyse(step_map: StepMap, x0: np.ndarray | None = None, tol: float = 1e-10,
     wall = time.perf_counter() - t0
     rho = float(np.abs(mult).max())
     fd_rel = fd_abs = scale = None
+    recheck = {}
     if fd_step:
-        m = len(x)
-        J_fd = np.zeros((m, m))
-        for i in range(m):
-            e = np.zeros(m)
-            e[i] = fd_step
-            J_fd[:, i] = (step_map(x + e, False).x_plus - step_map(x - e, False).x_plus) / (
-                2 * fd_step)
-        fd_abs = float(np.abs(J_fd - st.jacobian).max())
-        scale = float(np.abs(st.jacobian).max())
+        fd_abs, scale = _fd_check(step_map, x, st.jacobian, fd_step)
         fd_rel = fd_abs / max(scale, 1e-300)
+        if scale >= 1e-3 and scale < 1e3 * fd_abs:
+            # a Jacobian of some size that differences of fd_step do not confirm: P may
+            # have a kink within fd_step (the heel strike moving across a control-period
+            # boundary, where the held torque jumps); differences of a 100x smaller step
+            # stay on one side of it
+            small = fd_step / 100
+            err, _ = _fd_check(step_map, x, st.jacobian, small)
+            recheck = {"fd_recheck_step": small, "fd_recheck_absolute_error": err,
+                       "fd_recheck_relative_error": err / scale}
     return StabilityResult(
         fixed_point=x, fixed_point_residual=history[-1], multipliers=mult,
         trivial_multiplier=trivial, spectral_radius=rho, stable=rho < 1,
@@ -147,7 +153,19 @@ def analyse(step_map: StepMap, x0: np.ndarray | None = None, tol: float = 1e-10,
         distance_from_reference=float(np.abs(x - ref0).max()), jacobian=st.jacobian,
         newton_iterations=len(history) - 1, newton_residuals=tuple(history),
         wall_time_s=wall, fd_check_relative_error=fd_rel, fd_check_absolute_error=fd_abs,
-        fd_step=fd_step, fd_check_scale=scale)
+        fd_step=fd_step, fd_check_scale=scale, extra=recheck)
+
+
+def _fd_check(step_map: StepMap, x: np.ndarray, J: np.ndarray, h: float
+              ) -> tuple[float, float]:
+    """max |J − central differences of P at step h| and max |J|."""
+    m = len(x)
+    J_fd = np.zeros((m, m))
+    for i in range(m):
+        e = np.zeros(m)
+        e[i] = h
+        J_fd[:, i] = (step_map(x + e, False).x_plus - step_map(x - e, False).x_plus) / (2 * h)
+    return float(np.abs(J_fd - J).max()), float(np.abs(J).max())
 
 
 def perturbed_convergence(step_map: StepMap, result: StabilityResult, size: float = 1e-3,

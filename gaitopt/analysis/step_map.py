@@ -128,13 +128,15 @@ class StepMap:
         n = self.n
         x, z, t_ref = np.asarray(x_plus, float).copy(), np.zeros(n), 0.0
         Phi = np.vstack([np.eye(2 * n), np.zeros((n, 2 * n))]) if jacobian else None
-        lifted, n_done = False, 0
+        lifted, n_done, gap = False, 0, 0.0
         while True:
             X, Z, TR, EV, PHI = self._advance(x, z, t_ref, Phi)
             K = len(TR)
-            k, starts, late, fall = first_stop(t_ref, X, TR, EV, T_ref, s)
+            k, starts, late, fall = first_stop(t_ref, X, TR, EV, T_ref, s,
+                                               through=cl.through(gap))
             if k:
                 lifted = lifted or bool((EV[:k, _FOOT_Y] > 0).any())
+                gap = float(EV[k - 1, _FOOT_Y])
                 x, z = X[k - 1], Z[k - 1]
                 if jacobian:
                     Phi = PHI[:, 2 * n * (k - 1):2 * n * k]

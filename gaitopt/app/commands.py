@@ -268,7 +268,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def _warn_reference(summary: dict) -> None:
     c = summary.get("reference_ground_contact")
-    if c:
+    if c and summary.get("swing_foot") == "passes_through":
+        print(f"gaitopt: note: the swing foot passes through the ground mid-step (lowest "
+              f"{c['height'] * 1e3:+.2f} mm at t = {c['t']:.3f} s), the convention for legs "
+              "without knees; a heel strike is its coming down onto the ground ahead.",
+              file=sys.stderr)
+    elif c:
         print(f"gaitopt: warning: the reference's swing foot reaches the ground mid-step "
               f"(height {c['height'] * 1e3:+.2f} mm at t = {c['t']:.3f} s); a walker that "
               "tracks it scuffs. Use a reference with clearance (problems/walk-control.toml).",

@@ -224,6 +224,8 @@ def sim_summary(sim, spec, closed_loop) -> dict:
         "stance_friction_ratio_max": m["stance_friction_ratio_max"],
         "stance_contact": m["stance_contact"],
         "stance_foot": m["stance_foot"],
+        "swing_foot": ("passes_through" if closed_loop.through_least is not None
+                       else "clears"),
         "exclude_after_switch_s": m["exclude_after_switch_s"],
         "compiled": sim.compiled,
         "reference_period": closed_loop.gait.step_period,
@@ -265,5 +267,12 @@ def fd_check_text(res) -> str:
             f"{res.fd_check_absolute_error:.1e}")
     if res.fd_check_resolved:
         return head + f" ({res.fd_check_relative_error:.1e} of the largest entry)"
+    if "fd_recheck_step" in res.extra:
+        ex = res.extra
+        return head + (f": P has a kink within that step (a heel strike crossing a "
+                       f"control-period boundary, where the held torque jumps); at step "
+                       f"{ex['fd_recheck_step']:g} they differ by "
+                       f"{ex['fd_recheck_absolute_error']:.1e} "
+                       f"({ex['fd_recheck_relative_error']:.1e} of the largest entry)")
     return head + (": the Jacobian is below what differences of that step resolve, so "
                    "they neither confirm nor contradict it")

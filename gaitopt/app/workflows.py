@@ -302,7 +302,8 @@ def run_compare(specs, gait: Gait, cases, out: Path, steps: int | None = None,
     io.write_csv(out / "compare.csv", header, [[r[h] for h in header] for r in rows])
     summary = {"rows": rows, "reference_period": gait.step_period,
                "reference_ground_contact": reference_ground_contact(
-                   gait, model, stairs=Stairs.for_gait(gait))}
+                   gait, model, stairs=Stairs.for_gait(gait)),
+               "swing_foot": "passes_through" if cl.through_least is not None else "clears"}
     io.write_json(out / "summary.json", summary)
     return summary
 
@@ -336,6 +337,7 @@ def stability_summary(res, spec, closed_loop) -> dict:
         "fd_check_scale": res.fd_check_scale,
         "fd_check_resolved": res.fd_check_resolved,
         "fd_step": res.fd_step,
+        **res.extra,
         "trivial_multiplier": [res.trivial_multiplier.real, res.trivial_multiplier.imag],
         "steps_to_shrink_10x": res.steps_to_shrink_10x,
         "distance_from_reference": res.distance_from_reference,

@@ -31,7 +31,7 @@ from gaitopt.control.period import (EVENT_NAMES, build_chunk, build_period, buil
                                     build_touchdown, out_rows)
 from gaitopt.control.smc_design import (check_sampling, design_smc, sampling_margin,
                                         uncertainty_corners)
-from gaitopt.control.settings import SimulationSettings
+from gaitopt.control.settings import SimulationSettings, passes_through
 from gaitopt.control.spec import ControllerSpec, Push, Sample, Uncertainty
 from gaitopt.control.stance import StanceContactLog
 from gaitopt.control.result import SimResult
@@ -78,6 +78,10 @@ class ClosedLoop:
         self.estimated = (estimated if estimated is not None
                           else true_model.scaled(u.e_m, u.e_I, u.e_l, u.e_d))
         self.rows = out_rows(n)
+        # legs without knees: the swing foot passes through the ground mid-step, and only
+        # its coming down onto the ground this far ahead is a contact (events.contact_masks)
+        self.through_least = (s.min_step_length_fraction * gait.step_length
+                              if passes_through(s, true_model) else None)
         corners = uncertainty_corners(true_model, u) if spec.kind == "smc" else []
         self.smc_design = design_smc(spec, true_model, self.estimated, gait, u, corners)
         if self.smc_design is not None and self.smc_design.alpha != spec.alpha:
@@ -140,7 +144,7 @@ class ClosedLoop:
         x, z, t_ref, t = np.r_[q0, dq0], np.zeros(self.n), 0.0, 0.0
         TAU, ERR, QD, EV = (self.rows[k] for k in ("tau", "e", "q_d", "events"))
         trace, step_start, strikes, reason, contact = Trace(), [0], [], "", None
-        lifted, forces = False, StanceContactLog(s)
+        lifted, forces, gap = False, StanceContactLog(s), 0.0
         stance_x = [0.0]                                 # along the ground (stairs)
         wall0 = time.perf_counter()
         while len(strikes) < steps:
@@ -148,7 +152,8 @@ class ClosedLoop:
             x, push, cut = self._pending_push(x, push, len(strikes) + 1, t_ref, forces)
             X, Z, TR, OUT = self._advance(x, z, t_ref, gains, chunked, j)  # a row a period
             n, ev = len(TR), OUT[:, EV]
-            k, starts, late, fall = first_stop(t_ref, X, TR, ev, T_ref, s, ground)
+            k, starts, late, fall = first_stop(t_ref, X, TR, ev, T_ref, s, ground,
+                                               self.through(gap))
             quiet = k == n                              # nothing happened in this chunk
             if cut is not None and cut <= k:
                 k, quiet = cut, True
@@ -162,6 +167,7 @@ class ClosedLoop:
                           np.abs(OUT[:k, ERR]).sum(axis=1), starts[:k])
                 forces.add(ts[:k], ev[:k])
                 lifted = lifted or bool((ev[:k, _FOOT_Y] > 0).any())
+                gap = ground_gap(ev[k - 1], ground)
             if quiet:
                 x, z, t_ref, t = X[k - 1], Z[k - 1], float(TR[k - 1]), float(ts[k])
                 continue
@@ -191,13 +197,19 @@ class ClosedLoop:
             strikes.append(contact)
             stance_x.append(stance_x[-1] + contact.foot_x)
             x, z, t_ref, t = contact.x_plus, np.zeros(self.n), 0.0, contact.t
-            lifted, contact = False, None
+            lifted, contact, gap = False, None, 0.0
             step_start.append(trace.n)
         wall = time.perf_counter() - wall0
         if step_start[-1] == trace.n:
             step_start.pop()
         return self._result(trace, step_start, strikes, reason, contact, forces, wall,
                             np.array(stance_x))
+
+    def through(self, gap_before: float):
+        """The ``through`` argument of :func:`~gaitopt.control.events.first_stop` when the
+        swing foot passes through the ground (``gap_before``: its height above the ground
+        at the start of the periods scanned), else None."""
+        return None if self.through_least is None else (self.through_least, gap_before)
 
     def _fall(self, x, z, t, t_ref, x_next, events, gains, j: int, step: int,
               forces: StanceContactLog, until: float | None = None) -> str:

@@ -8,8 +8,10 @@ limit, no heel strike within twice the reference period — or a ``scuff``.  The
 force is checked at every RK4 step of every control period (:mod:`.period`), and a lift or
 slip is located inside its period (to 1e-9 s) by :func:`locate_contact_loss`.
 
-A *contact* is the swing foot at or below the ground at the end of a control period; its
-time inside the period is located by false position on ``dt`` (to 1e-9 s).  A contact is
+A *contact* is the swing foot at or below the ground at the end of a control period (for
+legs without knees, by the passive-walking convention, only its coming down onto the
+ground ahead: :func:`contact_masks`); its time inside the period is located by false
+position on ``dt`` (to 1e-9 s).  A contact is
 a heel strike only if it is physically one (:func:`classify_contact`):
 
 * the swing foot had lifted off since the step began;
@@ -163,27 +165,40 @@ def fall_reason(x_next: np.ndarray, events: np.ndarray, t: float, Tf: float,
 
 
 def first_stop(t_ref: float, X: np.ndarray, T_ref_after: np.ndarray, events: np.ndarray,
-               step_period: float, settings, ground=None
+               step_period: float, settings, ground=None, through=None
                ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """Scan K periods (one row a period, states and reference clock *after* each): the
     index of the first that is late (starts more than twice the reference period into the
     step), falls or ends in a contact (K if none), with the reference clock at each
     period's start and the late and fall masks.  ``ground``: the ground's height under
-    the swing foot as a function of its x (stairs; None: level)."""
+    the swing foot as a function of its x (stairs; None: level).  ``through``: a swing
+    foot that passes through the ground (see :func:`contact_masks`)."""
     starts = np.empty(len(T_ref_after))
     starts[0], starts[1:] = t_ref, T_ref_after[:-1]
     late = starts > 2 * step_period
-    touching = contact_masks(events, ground)
+    touching = contact_masks(events, ground, through)
     fall = fall_masks(X, events, settings, touching)
     hit = np.flatnonzero(late | fall | touching)
     return (int(hit[0]) if len(hit) else len(starts)), starts, late, fall
 
 
-def contact_masks(events: np.ndarray, ground=None) -> np.ndarray:
+def contact_masks(events: np.ndarray, ground=None, through=None) -> np.ndarray:
     """Which of K periods (events (K, 7)) end with the swing foot at or below the ground
-    (``ground(foot_x)``: its height under the foot; None: level)."""
+    (``ground(foot_x)``: its height under the foot; None: level).
+
+    ``through = (least, gap_before)``: the swing foot passes through the ground mid-step
+    (:attr:`~gaitopt.control.settings.SimulationSettings.swing_foot`); then only a period
+    in which the foot comes down onto the ground from above (its height above the ground
+    > 0 at the period's start: ``gap_before`` for the first period) at least ``least`` m
+    ahead of the stance foot is a contact."""
     y = events[:, _E["foot_y"]]
-    return y <= (0.0 if ground is None else ground(events[:, _E["foot_x"]]))
+    gap = y - (0.0 if ground is None else ground(events[:, _E["foot_x"]]))
+    touching = gap <= 0
+    if through is not None:
+        least, gap_before = through
+        before = np.r_[gap_before, gap[:-1]]
+        touching &= (before > 0) & (events[:, _E["foot_x"]] >= least)
+    return touching
 
 
 def ground_gap(events, ground=None) -> float:

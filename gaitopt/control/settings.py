@@ -8,6 +8,10 @@ import numpy as np
 from gaitopt.core.errors import SpecError
 
 
+#: How the closed loop treats the swing foot below the ground (``SimulationSettings.swing_foot``).
+SWING_FOOT_CONVENTIONS = ("auto", "clears", "passes_through")
+
+
 @dataclass(frozen=True)
 class SimulationSettings:
     """Attributes:
@@ -27,6 +31,13 @@ class SimulationSettings:
         max_torso_tilt: fall beyond this |θ3| [rad].
         compile: generate and compile C for the control period.
         chunk: control periods per call of generated C (1: one call per period).
+        swing_foot: ``"clears"`` (every touch of the ground by the swing foot is a contact:
+            a heel strike or a scuff), ``"passes_through"`` (the passive-walking
+            literature's convention for legs without knees, which cannot lift the foot:
+            the swing foot may pass through the ground while the legs pass each other; a
+            contact is the foot coming down onto the ground from above at least
+            ``min_step_length_fraction`` of the step ahead), or ``"auto"`` (passes through
+            for a robot without knees, clears otherwise).
     """
 
     steps: int = 10
@@ -40,11 +51,15 @@ class SimulationSettings:
     max_torso_tilt: float = 1.0
     compile: bool = True
     chunk: int = 64
+    swing_foot: str = "auto"
 
     def __post_init__(self) -> None:
         if self.stance_foot not in ("unilateral", "pinned"):
             raise SpecError(f"unknown stance foot '{self.stance_foot}'; expected unilateral "
                             "or pinned", key="stance_foot")
+        if self.swing_foot not in SWING_FOOT_CONVENTIONS:
+            raise SpecError(f"unknown swing-foot convention '{self.swing_foot}'; expected "
+                            f"{', '.join(SWING_FOOT_CONVENTIONS)}", key="swing_foot")
         if not (isinstance(self.chunk, int) and 1 <= self.chunk <= 4096):
             raise SpecError(f"{self.chunk} is not allowed; expected 1 to 4096", key="chunk")
         if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 64):
@@ -54,3 +69,11 @@ class SimulationSettings:
         if not (np.isfinite(self.friction) and self.friction > 0):
             raise SpecError(f"{self.friction} is not allowed; expected a friction coefficient "
                             "> 0", key="friction")
+
+
+def passes_through(settings: SimulationSettings, robot) -> bool:
+    """Whether the swing foot of ``robot`` may pass through the ground mid-step under
+    ``settings`` (``auto``: when its legs have no knee, ``robot.knee_matrix`` empty)."""
+    if settings.swing_foot == "auto":
+        return np.asarray(robot.knee_matrix).shape[0] == 0
+    return settings.swing_foot == "passes_through"
