@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 
 from gaitopt.core.errors import SolverError
+from gaitopt.core.gait import Gait, HeelStrike
 from gaitopt.model.chain import ChainModel
 
 
@@ -198,6 +199,32 @@ class PassiveStepMap:
         t = np.linspace(0.0, lc.step_period, samples + 1)
         X = sample_flow(self.vector_field, 2 * n, samples)(lc.fixed_point, lc.step_period)
         return t, X[:, :n], X[:, n:]
+
+
+def cycle_gait(step_map: PassiveStepMap, lc: LimitCycle, samples: int = 400) -> Gait:
+    """A passive cycle as the :class:`~gaitopt.core.gait.Gait` the closed loop walks with
+    the zero-torque law (and the step map analyses): θ, θ̇, θ̈ of one step on a grid of
+    ``samples`` + 1 instants, zero torques, the energies, the swing foot and the heel
+    strike, with the robot's record, the slope and the stairs."""
+    model = step_map.model
+    n = model.n
+    t, th, dth = step_map.trajectory(lc, samples)
+    ddth = np.array(model.forward_dynamics(th.T, dth.T, np.zeros((n, len(t))))).T
+    K = np.array(model.kinetic_energy(th.T, dth.T)).ravel()
+    P = np.array(model.potential_energy(th.T)).ravel()
+    foot = np.array(model.swing_foot(th.T)).T
+    q, dq = th[-1], dth[-1]
+    dq_plus, F, v_old = (np.array(v).ravel() for v in model.impact_full(q, dq))
+    q_next, dq_next = (np.array(v).ravel() for v in model.relabel(q, dq_plus))
+    hs = HeelStrike(t=float(t[-1]), q=q, dq_minus=dq, dq_plus=dq_plus, q_next=q_next,
+                    dq_next=dq_next, impulse=F, old_stance_foot_vy=float(v_old[1]),
+                    physical=bool(F[1] > 0 and v_old[1] >= 0), reason="")
+    return Gait(t=t, q=th, dq=dth, ddq=ddth, tau=np.zeros_like(th), K=K, P=P, V=K + P,
+                foot=foot, heel_strike=hs, source="passive_cycle",
+                reason="a passive limit cycle (zero torque)",
+                residual_max=lc.residual,
+                info={"robot_record": model.spec.as_dict(), "slope": model.slope,
+                      "step_height": lc.step_height})
 
 
 def sample_flow(f: ca.Function, size: int, samples: int, tol: float = 1e-12):

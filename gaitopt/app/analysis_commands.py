@@ -74,10 +74,12 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     from gaitopt.app.workflows import load_reference_gait
     from gaitopt.control import load_controller
     specs = [load_controller(resolve(c, "controllers")) for c in args.controllers]
-    from gaitopt.control.laws import HZD_NOT_IN_STUDIES
+    from gaitopt.control.laws import HZD_NOT_IN_STUDIES, ZERO_TORQUE_NOT_IN_STUDIES
     for spec in specs:
-        if spec.kind == "hzd_io":
-            raise SpecError(HZD_NOT_IN_STUDIES, source=spec.source, key="controller.kind")
+        why = {"hzd_io": HZD_NOT_IN_STUDIES,
+               "zero_torque": ZERO_TORQUE_NOT_IN_STUDIES}.get(spec.kind)
+        if why:
+            raise SpecError(why, source=spec.source, key="controller.kind")
     study = load_study(resolve(args.study, "controllers"), args.set)
     if requested_steps(args) is not None:
         from dataclasses import replace

@@ -24,7 +24,9 @@ from gaitopt.core.tables import allowing_large
 
 #: What each command writes and an example that runs as typed (shown in its --help).
 COMMAND_HELP = {
-    "limit-cycle": ("summary.json (fixed point, multipliers, other cycles), figures",
+    "limit-cycle": ("summary.json (fixed point, multipliers, other cycles), cycle.npz, "
+                    "gait.npz (a walker without knee locks: the reference of simulate's and "
+                    "stability's zero-torque law), figures",
                     "gaitopt limit-cycle compass-gait --out C"),
     "chain-gait": ("gait.npz, summary.json, figures", "gaitopt chain-gait compass-gait-powered --out G"),
     "model": ("nothing: it prints the summary", "gaitopt model --params compass-gait"),
@@ -126,7 +128,8 @@ def _gait_commands(sub) -> None:
         p.set_defaults(func=func)
 
 
-_CONTROLLER_HELP = ("a controller file (TOML) or built-in name (ctc, smc, smc-robust, hzd-io; "
+_CONTROLLER_HELP = ("a controller file (TOML) or built-in name (ctc, smc, smc-robust, hzd-io, "
+                    "passive; "
                     "gaitopt examples lists them)")
 
 

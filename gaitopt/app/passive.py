@@ -135,6 +135,29 @@ def step_map(robot: ChainSpec, slope: float, step_height: float):
     return PassiveStepMap(model, step_height=step_height)
 
 
+def passive_reference_gait(path, progress=None):
+    """The reference a closed loop walks with the zero-torque law for a passive problem
+    file: its limit cycle as a Gait (:func:`~gaitopt.analysis.passive.cycle_gait`).  A
+    problem that extrapolates to a foot mass of zero (``foot_mass_limit``) walks the robot
+    with the first foot mass given (the loop cannot walk a massless foot).  SpecError for
+    a walker with knee locks (the loop has none)."""
+    from dataclasses import replace
+    from gaitopt.analysis.passive import cycle_gait
+    from gaitopt.control.laws import NO_KNEE_LOCKS
+    prob = load_passive_problem(path)
+    if prob.robot.knee_lock:
+        raise SpecError(NO_KNEE_LOCKS, source=str(path), key="robot.knee_lock")
+    robot = (replace(prob.robot, foot_mass=prob.foot_mass_limit[0])
+             if prob.foot_mass_limit else prob.robot)
+    if progress:
+        progress(f"finding the limit cycle of {prob.name}")
+    P = step_map(robot, prob.slope, prob.step_height)
+    lc = P.limit_cycle(np.array(prob.guess), prob.period)
+    gait = cycle_gait(P, lc)
+    return replace(gait, info={**gait.info, "file": str(path), "problem": prob.name,
+                               "foot_mass": robot.foot_mass})
+
+
 def _link_labels(robot: ChainSpec) -> list[str]:
     """θ1.. named by link: the stance leg from the foot, the torso, the swing leg from the
     hip."""
@@ -224,6 +247,11 @@ def run_limit_cycle(prob: PassiveProblem, out: Path) -> dict:
     t, th, dth, *phase = P.trajectory(lc)
     io.write_npz(out / "cycle.npz", t=t, theta=th, dtheta=dth,
                  **({"knee_locked": phase[0]} if phase else {}))
+    if not prob.robot.knee_lock and not extra:
+        # the cycle as the reference the closed loop walks with the zero-torque law
+        from gaitopt.analysis.passive import cycle_gait
+        from gaitopt.core.gait_file import gait_arrays
+        io.write_npz(out / "gait.npz", **gait_arrays(cycle_gait(P, lc)))
     title = (f"{prob.name}: T = {lc.step_period:.5f} {prob.time_unit}, slope {prob.slope:g} rad"
              + (f", stairs {prob.step_height:+g} m" if prob.step_height else ""))
     io.save_figure(_phase_figure(t, th, dth, f"Limit cycle\n{title}", _link_labels(prob.robot),

@@ -208,7 +208,9 @@ def load_reference_gait(arg: str, progress=None) -> Gait:
     if path.suffix != ".toml":
         raise SpecError("expected a problem file (.toml), a gait.npz or a result folder",
                         source=arg)
-    from gaitopt.app.passive import problem_kind
+    from gaitopt.app.passive import passive_reference_gait, problem_kind
+    if problem_kind(path) == "passive":
+        return passive_reference_gait(path, progress)
     if problem_kind(path) == "chain_gait":
         from gaitopt.app.chain_gait import chain_reference_gait
         return chain_reference_gait(path, progress)

@@ -65,6 +65,7 @@ class ClosedLoop:
                  uncertainty: Uncertainty | None = None,
                  settings: SimulationSettings | None = None, study: bool = False,
                  stairs: Stairs | None = None, estimated: Robot | None = None):
+        check_actuation(true_model, spec)
         # the stairs walked: given, or those the gait was designed for (its step_height)
         self.stairs = stairs if stairs is not None else Stairs.for_gait(gait)
         self.model, self.spec, self.gait = true_model, spec, gait
@@ -72,7 +73,6 @@ class ClosedLoop:
         self.settings = s = settings or SimulationSettings()
         u = self.uncertainty
         self.n = n = true_model.n
-        check_actuation(true_model, spec)
         # the controller's model: given (a robot that differs from the true one in any
         # part), else the true robot with the uncertainty's errors (thesis §4.3)
         self.estimated = (estimated if estimated is not None

@@ -27,6 +27,7 @@ from gaitopt.control.spec import ControllerSpec
 from gaitopt.core.gait import Gait
 from gaitopt.core.errors import SpecError
 from gaitopt.hzd.virtual_constraints import virtual_constraints
+from gaitopt.model.chain import ChainModel
 from gaitopt.model.robot import Robot
 
 # ------------------------------------------------------------------ laws
@@ -59,6 +60,12 @@ def gain_vector(spec: ControllerSpec, eta: np.ndarray | None = None, n: int = 5
 #: Why an hzd_io controller is refused (the commands check it before any work).
 HZD_NEEDS_GAIT = ("an hzd_io controller needs an HZD gait (gaitopt optimize of a kind = "
                   "\"hzd\" problem, e.g. hzd-rabbit)")
+ZERO_TORQUE_NOT_IN_STUDIES = (
+    "a zero_torque controller does not run in robustness studies (a study's samples are "
+    "errors of the controller's model, and zero torque uses none); study ctc or smc "
+    "controllers")
+NO_KNEE_LOCKS = ("the closed loop has no knee locks: a passive walker with knee locks "
+                 "(knee_lock = true) walks in gaitopt limit-cycle, whose step map has them")
 HZD_NOT_IN_STUDIES = ("an hzd_io controller does not run in robustness studies (a study's "
                       "estimates enter a computed-torque or sliding-mode law at run time); "
                       "study ctc or smc controllers")
@@ -67,7 +74,12 @@ HZD_NOT_IN_STUDIES = ("an hzd_io controller does not run in robustness studies (
 def check_actuation(robot: Robot, spec: ControllerSpec) -> None:
     """Refuse a controller the robot's motors cannot realise: computed torque and sliding
     mode command every coordinate (the stance ankle included), ``hzd_io`` every joint but
-    the ankle (it applies none there)."""
+    the ankle (it applies none there); ``zero_torque`` any robot without knee locks."""
+    if spec.kind == "zero_torque":
+        if isinstance(robot, ChainModel) and robot.spec.knee_lock:
+            raise SpecError(f"{NO_KNEE_LOCKS}; {robot.name} has them",
+                            source=spec.source, key="controller.kind")
+        return
     if spec.kind == "hzd_io":
         if not all(robot.actuated[1:]):
             idle = [j for j, on in zip(robot.joint_names[1:], robot.actuated[1:]) if not on]
@@ -94,6 +106,8 @@ def parametric_law(kind: str, estimated: Robot, torque_limit: float = float("inf
         r = ė + 2λ e + λ² z (4.12), tau = D̂ (ddq_d - 2λ ė - λ² e) + ĥ + Ĝ - η tanh(α r)
         (4.17), (4.15); dz = e is the integral state's rate.
 
+    ``zero_torque(q, dq, gains) -> tau``: τ = 0 (a passive walker).
+
     ``hzd_io(q, dq, gains) -> tau``: the input-output linearising law of an HZD gait's
         virtual constraints (``hzd``: its alpha, theta_plus, theta_minus, degree) on the
         estimated model, τ0 = 0 (:mod:`gaitopt.hzd.virtual_constraints`).
@@ -110,6 +124,11 @@ def parametric_law(kind: str, estimated: Robot, torque_limit: float = float("inf
     q, dq, z = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("z", n)
     qd, dqd, ddqd = ca.SX.sym("q_d", n), ca.SX.sym("dq_d", n), ca.SX.sym("ddq_d", n)
     gains = ca.SX.sym("gains", len(gain_names(n)))
+    if kind == "zero_torque":
+        if runtime_model:
+            raise SpecError(ZERO_TORQUE_NOT_IN_STUDIES, key="controller.kind")
+        return ca.Function("zero_torque", [q, dq, gains], [ca.SX.zeros(n)],
+                           ["q", "dq", "gains"], ["tau"])
     if kind == "hzd_io":
         if runtime_model:
             raise SpecError(HZD_NOT_IN_STUDIES, key="controller.kind")

@@ -64,7 +64,7 @@ def build_period(model: Robot, kind: str, law: ca.Function, reference: ca.Functi
     def torque(xx, tt):
         qd, dqd, ddqd = reference(tt)
         xm = xx + extra[1] if study else xx
-        if kind == "hzd_io":
+        if kind in ("hzd_io", "zero_torque"):
             return law(xm[:n], xm[n:], gains), xm[:n] - qd, qd
         if smc:
             tau, e, _ = law(xm[:n], xm[n:], z, qd, dqd, ddqd, gains, *law_extra)

@@ -19,7 +19,7 @@ UNCERTAINTY_CASES = {
     "40": (0.4, 0.4, 0.1, 0.1),
     "200": (2.0, 2.0, 0.1, 0.1),
 }
-KINDS = ("ctc", "smc", "hzd_io")
+KINDS = ("ctc", "smc", "hzd_io", "zero_torque")
 #: The estimated-model quantities a sample perturbs, each per link 1..5.
 SAMPLE_QUANTITIES = ("e_m", "e_I", "e_l", "e_d")
 
@@ -162,8 +162,9 @@ class ControllerSpec:
 
     Attributes:
         name: controller name.
-        kind: ``ctc``, ``smc`` or ``hzd_io`` (input-output linearisation of an HZD gait's
-            virtual constraints, no ankle torque).
+        kind: ``ctc``, ``smc``, ``hzd_io`` (input-output linearisation of an HZD gait's
+            virtual constraints, no ankle torque) or ``zero_torque`` (no torque at any joint:
+            a passive walker, whose reference is its limit cycle).
         lam: λ [1/s] (CTC natural frequency; SMC surface bandwidth), > 0.
         kp, kd, epsilon: ``hzd_io``'s output PD, v = -kp/ε² y - kd/ε ẏ.
         alpha: SMC boundary-layer steepness α in tanh(α r) [s/rad], > 0.
@@ -238,6 +239,7 @@ def parse_controller(data: Mapping[str, Any], source: str = "<controller>") -> C
                                    "torque_limit", "description"))
         kind = c.string("kind", required=True, choices=KINDS)
         hzd = kind == "hzd_io"
+        free = hzd or kind == "zero_torque"          # kinds without a λ
         for k in ("kp", "kd", "epsilon"):
             if c.has(k) and not hzd:
                 raise SpecError(f"only for kind = \"hzd_io\" (this controller is {kind})",
@@ -264,7 +266,7 @@ def parse_controller(data: Mapping[str, Any], source: str = "<controller>") -> C
         c.string("description", "")                  # checked, though only people read it
         return ControllerSpec(
             name=c.string("name", source.rsplit("/", 1)[-1].removesuffix(".toml")),
-            kind=kind, lam=c.number("lambda", 1.0 if hzd else None, required=not hzd,
+            kind=kind, lam=c.number("lambda", 1.0 if free else None, required=not free,
                                     positive=True, maximum=1e4),
             kp=c.number("kp", 1.0, positive=True, maximum=1e6),
             kd=c.number("kd", 2.0, positive=True, maximum=1e6),
