@@ -27,6 +27,7 @@ import numpy as np
 from gaitopt.core.errors import SolverError
 from gaitopt.core.gait import Gait, HeelStrike
 from gaitopt.model.chain import ChainModel
+from gaitopt.model.phases import step_phases
 
 
 @dataclass(frozen=True)
@@ -201,20 +202,25 @@ class PassiveStepMap:
         return t, X[:, :n], X[:, n:]
 
 
-def cycle_gait(step_map: PassiveStepMap, lc: LimitCycle, samples: int = 400) -> Gait:
-    """A passive cycle as the :class:`~gaitopt.core.gait.Gait` the closed loop walks with
-    the zero-torque law (and the step map analyses): θ, θ̇, θ̈ of one step on a grid of
-    ``samples`` + 1 instants, zero torques, the energies, the swing foot and the heel
-    strike, with the robot's record, the slope and the stairs."""
+def cycle_gait(step_map, lc: LimitCycle, samples: int = 400) -> Gait:
+    """A passive cycle (of a :class:`PassiveStepMap` or a
+    :class:`~gaitopt.analysis.kneed_passive.KneedStepMap`) as the
+    :class:`~gaitopt.core.gait.Gait` the closed loop walks with the zero-torque law (and
+    the step map analyses): θ, θ̇, θ̈ of one step on a grid of about ``samples`` instants
+    (a knee strike repeats its time: before and after), zero torques, the energies, the
+    swing foot and the heel strike, with the robot's record, the slope and the stairs."""
     model = step_map.model
     n = model.n
-    t, th, dth = step_map.trajectory(lc, samples)
-    ddth = np.array(model.forward_dynamics(th.T, dth.T, np.zeros((n, len(t))))).T
+    t, th, dth, *phase = step_map.trajectory(lc, samples)
+    phases = step_phases(model)
+    which = (np.asarray(phase[0], int) if phase else np.zeros(len(t), int))
+    ddth = np.array([np.array(phases[p].forward_dynamics(a, b, np.zeros(n))).ravel()
+                     for p, a, b in zip(which, th, dth)])
     K = np.array(model.kinetic_energy(th.T, dth.T)).ravel()
     P = np.array(model.potential_energy(th.T)).ravel()
     foot = np.array(model.swing_foot(th.T)).T
     q, dq = th[-1], dth[-1]
-    dq_plus, F, v_old = (np.array(v).ravel() for v in model.impact_full(q, dq))
+    dq_plus, F, v_old = (np.array(v).ravel() for v in phases[-1].impact(q, dq))
     q_next, dq_next = (np.array(v).ravel() for v in model.relabel(q, dq_plus))
     hs = HeelStrike(t=float(t[-1]), q=q, dq_minus=dq, dq_plus=dq_plus, q_next=q_next,
                     dq_next=dq_next, impulse=F, old_stance_foot_vy=float(v_old[1]),

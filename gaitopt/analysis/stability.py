@@ -77,10 +77,12 @@ class StabilityResult:
 
 
 def section_multipliers(DP: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, complex]:
-    """The multipliers of DP on the tangent space of {x: normal · δx = 0} and the
-    structural one (Rayleigh quotient along the normal)."""
-    n = normal / np.linalg.norm(normal)
-    B = null_space(n[None, :])                       # (2n, 2n - 1), orthonormal
+    """The multipliers of DP on the tangent space of {x: normal · δx = 0} (``normal`` one
+    row, or several: the post-impact manifold of a robot with knee locks) and the
+    structural one (Rayleigh quotient along the first normal)."""
+    rows = np.atleast_2d(normal)
+    n = rows[0] / np.linalg.norm(rows[0])
+    B = null_space(n[None, :] if len(rows) == 1 else rows)     # orthonormal
     mult = np.linalg.eigvals(B.T @ DP @ B)
     return mult[np.argsort(-np.abs(mult))], complex(n @ DP @ n)
 
@@ -126,8 +128,7 @@ def analyse(step_map: StepMap, x0: np.ndarray | None = None, tol: float = 1e-10,
     x0 = ref0 if x0 is None else np.asarray(x0, float)
     t0 = time.perf_counter()
     x, st, history = fixed_point(step_map, x0, tol)
-    normal = step_map.section_normal(x)
-    mult, trivial = section_multipliers(st.jacobian, normal)
+    mult, trivial = section_multipliers(st.jacobian, step_map.section_normals(x))
     wall = time.perf_counter() - t0
     rho = float(np.abs(mult).max())
     fd_rel = fd_abs = scale = None
@@ -174,7 +175,7 @@ def perturbed_convergence(step_map: StepMap, result: StabilityResult, size: floa
     post-impact states (random directions in the section's tangent space, of max norm
     ``size``); a start that falls ends its list early."""
     rng = np.random.default_rng(seed)
-    B = null_space(step_map.section_normal(result.fixed_point)[None, :])
+    B = null_space(step_map.section_normals(result.fixed_point))
     out = []
     for _ in range(starts):
         d = B @ rng.normal(size=B.shape[1])

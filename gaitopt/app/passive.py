@@ -139,14 +139,10 @@ def passive_reference_gait(path, progress=None):
     """The reference a closed loop walks with the zero-torque law for a passive problem
     file: its limit cycle as a Gait (:func:`~gaitopt.analysis.passive.cycle_gait`).  A
     problem that extrapolates to a foot mass of zero (``foot_mass_limit``) walks the robot
-    with the first foot mass given (the loop cannot walk a massless foot).  SpecError for
-    a walker with knee locks (the loop has none)."""
+    with the first foot mass given (the loop cannot walk a massless foot)."""
     from dataclasses import replace
     from gaitopt.analysis.passive import cycle_gait
-    from gaitopt.control.laws import NO_KNEE_LOCKS
     prob = load_passive_problem(path)
-    if prob.robot.knee_lock:
-        raise SpecError(NO_KNEE_LOCKS, source=str(path), key="robot.knee_lock")
     robot = (replace(prob.robot, foot_mass=prob.foot_mass_limit[0])
              if prob.foot_mass_limit else prob.robot)
     if progress:
@@ -247,7 +243,7 @@ def run_limit_cycle(prob: PassiveProblem, out: Path) -> dict:
     t, th, dth, *phase = P.trajectory(lc)
     io.write_npz(out / "cycle.npz", t=t, theta=th, dtheta=dth,
                  **({"knee_locked": phase[0]} if phase else {}))
-    if not prob.robot.knee_lock and not extra:
+    if not extra:
         # the cycle as the reference the closed loop walks with the zero-torque law
         from gaitopt.analysis.passive import cycle_gait
         from gaitopt.core.gait_file import gait_arrays

@@ -9,14 +9,14 @@ ones.  The pieces, each in its own module:
 * falls, ground contacts and which contacts are heel strikes
   (:mod:`gaitopt.control.events`); impact and relabelling use the true model; the
   reference then restarts (t_ref = time since the last heel strike) and the SMC integral
-  state is reset to zero;
+  state is reset to zero; a step of several phases (knee locks,
+  :mod:`gaitopt.model.phases`) goes from one to the next at its guard (the knee strike);
 * the tracking metrics of eq. (5.1) (:mod:`gaitopt.control.metrics`), over completed
   steps only.
 """
 from __future__ import annotations
 
 import functools
-import logging
 import time
 from dataclasses import replace
 
@@ -24,36 +24,36 @@ import numpy as np
 
 from gaitopt.control.events import (Contact, classify_contact, contact_loss,
                                     contact_loss_reason, fall_reason, first_stop, ground_gap,
-                                    locate_contact_loss, locate_touchdown)
+                                    guard_masks, locate_contact_loss, locate_guard,
+                                    locate_touchdown)
 from gaitopt.control.laws import check_actuation, gain_vector, parametric_law, reference_function
 from gaitopt.control.metrics import metrics
-from gaitopt.control.period import (EVENT_NAMES, build_chunk, build_period, build_push,
-                                    build_touchdown, out_rows)
+from gaitopt.control.loop_functions import build_loop_functions
+from gaitopt.control.period import EVENT_NAMES, out_rows
 from gaitopt.control.smc_design import (check_sampling, design_smc, sampling_margin,
                                         uncertainty_corners)
 from gaitopt.control.settings import SimulationSettings, passes_through
 from gaitopt.control.spec import ControllerSpec, Push, Sample, Uncertainty
 from gaitopt.control.stance import StanceContactLog
 from gaitopt.control.result import SimResult
-from gaitopt.control.trace import Trace
+from gaitopt.control.trace import Trace, Walk
 from gaitopt.control.stairs import Stairs
-from gaitopt.core import codegen
 from gaitopt.core.errors import SpecError
 from gaitopt.core.gait import Gait
 from gaitopt.model.robot import Robot
 
-log = logging.getLogger(__name__)
-_FOOT_Y = EVENT_NAMES.index("foot_y")
+_FOOT_Y, _GUARD = EVENT_NAMES.index("foot_y"), EVENT_NAMES.index("phase_guard")
 
 
 class ClosedLoop:
     """Controller + plant for one (controller, reference gait, uncertainty); build once.
 
-    ``true_model`` is any :class:`~gaitopt.model.robot.Robot` (the thesis's five-link robot
-    or a chain from a model file); computed torque and sliding mode need every coordinate
-    actuated, ``hzd_io`` the five-link robot.  A robustness study's loop (``study=True``)
-    takes the estimate's link parameters at run time.  ``estimated`` replaces the controller's model (by default
-    the true robot with the uncertainty's errors).
+    ``true_model`` is any :class:`~gaitopt.model.robot.Robot`; its step's phases
+    (:mod:`gaitopt.model.phases`: knee locks) are walked one after the other.  Computed
+    torque and sliding mode need every coordinate actuated, ``hzd_io`` every joint but the
+    ankle, ``zero_torque`` nothing.  A robustness study's loop (``study=True``) takes the
+    estimate's link parameters at run time.  ``estimated`` replaces the controller's model
+    (by default the true robot with the uncertainty's errors).
 
     The controller's gains enter the compiled loop as an input, so :meth:`run` can walk
     the same closed loop with other λ, α, η (``gains``) without recompiling.  Raises
@@ -96,24 +96,12 @@ class ClosedLoop:
         self.law = parametric_law(spec.kind, self.estimated, spec.torque_limit,
                                   runtime_model=study, hzd=gait.info.get("hzd"))
         self.reference = reference_function(gait)
-        period = build_period(true_model, spec.kind, self.law, self.reference, s.substeps,
-                              s.hold)
-        chunk = build_chunk(period, spec.control_period, s.chunk)
-        touchdown = build_touchdown(true_model, self.reference)
-        push = build_push(true_model)
-        self.symbolic = {"period": period, "touchdown": touchdown}     # for sensitivities
-        self.compiled = False
-        if s.compile and codegen.find_compiler() is not None:
-            fns = codegen.compile_functions([period, chunk, touchdown, push],
-                                            "closed_loop_study" if study else "closed_loop")
-            period, chunk, touchdown, push = (fns[f.name()]
-                                              for f in (period, chunk, touchdown, push))
-            self.compiled = period.class_name() == "External"
-        self.period_fn, self.chunk_fn, self.touchdown_fn = period, chunk, touchdown
-        self._period = codegen.BufferedCall(period)
-        self._chunk = codegen.BufferedCall(chunk)
-        self._touch = codegen.BufferedCall(touchdown)
-        self._push = codegen.BufferedCall(push)
+        self.functions = fns = build_loop_functions(
+            true_model, spec.kind, self.law, self.reference, spec.control_period, s, study)
+        self.phases, self.symbolic, self.compiled = fns.phases, fns.symbolic, fns.compiled
+        self.period_fn, self.chunk_fn = fns.period_functions[0], fns.chunk_functions[0]
+        self.touchdown_fn = fns.touchdown.fn
+        self._touch, self._push = fns.touchdown, fns.push
         self._extra: tuple = ()            # (model, NOISE) of the current run (study)
 
     # ----------------------------------------------------------------- run
@@ -135,75 +123,110 @@ class ClosedLoop:
         link parameters, ``parameter_vector()``, default the controller's own), ``noise`` (one row of 2n per
         control period, added to what the controller measures; rows past the end count as
         zero) and ``push``."""
-        s, Tf, T_ref = self.settings, self.spec.control_period, self.gait.step_period
-        steps = s.steps if steps is None else steps
+        steps = self.settings.steps if steps is None else steps
         gains = self.gains if gains is None else np.asarray(gains, float)
         self._set_study_inputs(steps, estimate, noise, push)
-        j = 0                                            # control periods so far (noise row)
         q0, dq0, _ = self.gait.sample(0.0)
-        x, z, t_ref, t = np.r_[q0, dq0], np.zeros(self.n), 0.0, 0.0
-        TAU, ERR, QD, EV = (self.rows[k] for k in ("tau", "e", "q_d", "events"))
-        trace, step_start, strikes, reason, contact = Trace(), [0], [], "", None
-        lifted, forces, gap = False, StanceContactLog(s), 0.0
-        stance_x = [0.0]                                 # along the ground (stairs)
+        w = Walk(x=np.r_[q0, dq0], z=np.zeros(self.n), forces=StanceContactLog(self.settings),
+                 push=push)
         wall0 = time.perf_counter()
-        while len(strikes) < steps:
-            ground = self._ground(stance_x[-1])
-            x, push, cut = self._pending_push(x, push, len(strikes) + 1, t_ref, forces)
-            X, Z, TR, OUT = self._advance(x, z, t_ref, gains, chunked, j)  # a row a period
-            n, ev = len(TR), OUT[:, EV]
-            k, starts, late, fall = first_stop(t_ref, X, TR, ev, T_ref, s, ground,
-                                               self.through(gap))
-            quiet = k == n                              # nothing happened in this chunk
-            if cut is not None and cut <= k:
-                k, quiet = cut, True
-            j += k
-            ts = np.full(n + 1, Tf)                         # period start times (t += Tf)
-            ts[0] = t
-            np.add.accumulate(ts, out=ts)
-            if k:
-                x_start = np.vstack([x[None, :], X[:k - 1]])
-                trace.add(ts[:k], x_start, OUT[:k, TAU], OUT[:k, QD],
-                          np.abs(OUT[:k, ERR]).sum(axis=1), starts[:k])
-                forces.add(ts[:k], ev[:k])
-                lifted = lifted or bool((ev[:k, _FOOT_Y] > 0).any())
-                gap = ground_gap(ev[k - 1], ground)
-            if quiet:
-                x, z, t_ref, t = X[k - 1], Z[k - 1], float(TR[k - 1]), float(ts[k])
-                continue
-            if k:
-                x, z = X[k - 1], Z[k - 1]
-            t_ref, t = float(starts[k]), float(ts[k])
-            if late[k]:
-                reason = (f"no heel strike within twice the reference period "
-                          f"({2 * T_ref:.3f} s) in step {len(strikes) + 1}")
-                break
-            o = OUT[k]
-            trace.add(t, x, o[TAU], o[QD], np.abs(o[ERR]).sum(), t_ref)
-            if fall[k]:
-                reason = self._fall(x, z, t, t_ref, X[k], ev[k], gains, j, len(strikes) + 1,
-                                    forces)
-                break
-            contact, loss = self._touchdown(trace, x, z, t, t_ref, o, gains, lifted, j,
-                                            ground, forces, len(strikes) + 1)
-            j += 1
-            if loss:
-                reason, contact = loss, None
-                break
-            if not contact.heel_strike:
-                reason = (f"scuff at t = {contact.t:.3f} s, x = {contact.foot_x:.3f} m: "
-                          f"{contact.why}")
-                break
-            strikes.append(contact)
-            stance_x.append(stance_x[-1] + contact.foot_x)
-            x, z, t_ref, t = contact.x_plus, np.zeros(self.n), 0.0, contact.t
-            lifted, contact, gap = False, None, 0.0
-            step_start.append(trace.n)
+        reason = ""
+        while len(w.strikes) < steps and not reason:
+            reason = self._walk_periods(w, gains, chunked)
         wall = time.perf_counter() - wall0
-        if step_start[-1] == trace.n:
-            step_start.pop()
-        return self._result(trace, step_start, strikes, reason, contact, forces, wall,
-                            np.array(stance_x))
+        if w.step_start[-1] == w.trace.n:
+            w.step_start.pop()
+        return self._result(w, reason, wall)
+
+    def _walk_periods(self, w: Walk, gains, chunked: bool) -> str:
+        """Walk from ``w`` until a chunk ends quietly or something happens in it (a fall, a
+        phase's guard, a touchdown); the fall's reason, or '' to go on."""
+        s, Tf, T_ref = self.settings, self.spec.control_period, self.gait.step_period
+        TAU, ERR, QD, EV = (self.rows[k] for k in ("tau", "e", "q_d", "events"))
+        ground = self._ground(w.stance_x[-1])
+        w.x, w.push, cut = self._pending_push(w.x, w.push, len(w.strikes) + 1, w.t_ref,
+                                              w.forces)
+        X, Z, TR, OUT = self._advance(w.x, w.z, w.t_ref, gains, chunked, w.j, w.phase)
+        n, ev = len(TR), OUT[:, EV]
+        guard = w.guard if self.phases[w.phase].guard is not None else None
+        k, starts, late, fall = first_stop(w.t_ref, X, TR, ev, T_ref, s, ground,
+                                           self.through(w.gap), guard)
+        quiet = k == n                              # nothing happened in this chunk
+        if cut is not None and cut <= k:
+            k, quiet = cut, True
+        w.j += k
+        ts = np.full(n + 1, Tf)                         # period start times (t += Tf)
+        ts[0] = w.t
+        np.add.accumulate(ts, out=ts)
+        if k:
+            x_start = np.vstack([w.x[None, :], X[:k - 1]])
+            w.trace.add(ts[:k], x_start, OUT[:k, TAU], OUT[:k, QD],
+                        np.abs(OUT[:k, ERR]).sum(axis=1), starts[:k])
+            w.forces.add(ts[:k], ev[:k])
+            w.lifted = w.lifted or bool((ev[:k, _FOOT_Y] > 0).any())
+            w.gap, w.guard = ground_gap(ev[k - 1], ground), float(ev[k - 1, _GUARD])
+        if quiet:
+            w.x, w.z, w.t_ref, w.t = X[k - 1], Z[k - 1], float(TR[k - 1]), float(ts[k])
+            return ""
+        if k:
+            w.x, w.z = X[k - 1], Z[k - 1]
+        w.t_ref, w.t = float(starts[k]), float(ts[k])
+        if late[k]:
+            return (f"no heel strike within twice the reference period ({2 * T_ref:.3f} s) "
+                    f"in step {len(w.strikes) + 1}")
+        o = OUT[k]
+        w.trace.add(w.t, w.x, o[TAU], o[QD], np.abs(o[ERR]).sum(), w.t_ref)
+        if fall[k]:
+            return self._fall(w.x, w.z, w.t, w.t_ref, X[k], ev[k], gains, w.j,
+                              len(w.strikes) + 1, w.forces, phase=w.phase)
+        if guard is not None and guard_masks(ev[k:k + 1], w.guard)[0]:
+            return self._phase_event(w, o, gains)
+        if guard is not None:
+            return (f"scuff at t = {w.t:.3f} s: the swing foot reached the ground before its "
+                    f"knee straightened (in the {self.phases[w.phase].name} phase)")
+        return self._heel_strike(w, o, gains, ground)
+
+    def _heel_strike(self, w: Walk, out, gains, ground) -> str:
+        """The touchdown in this period: a heel strike starts the next step; else the
+        reason of the fall."""
+        contact, loss = self._touchdown(w.trace, w.x, w.z, w.t, w.t_ref, out, gains, w.lifted,
+                                        w.j, ground, w.forces, len(w.strikes) + 1, w.phase)
+        w.j += 1
+        if loss:
+            w.contact = None
+            return loss
+        if not contact.heel_strike:
+            w.contact = contact
+            return f"scuff at t = {contact.t:.3f} s, x = {contact.foot_x:.3f} m: {contact.why}"
+        w.strikes.append(contact)
+        w.stance_x.append(w.stance_x[-1] + contact.foot_x)
+        w.x, w.z, w.t_ref, w.t = contact.x_plus, np.zeros(self.n), 0.0, contact.t
+        w.lifted, w.contact, w.gap, w.phase, w.guard = False, None, 0.0, 0, 0.0
+        w.step_start.append(w.trace.n)
+        return ""
+
+    def _phase_event(self, w: Walk, out, gains) -> str:
+        """The phase's guard in this period (the knee strike): located, the stance foot's
+        contact checked up to it, the event's admissibility (the knee closing onto its
+        stop) checked, the reset applied and the next phase begun."""
+        period = self.period_call(w.j, w.phase)
+        dt = locate_guard(period, w.x, w.z, w.t_ref, self.spec.control_period, gains)
+        x_m, z_m, *_, ev = period(w.x, w.z, w.t_ref, dt, gains)
+        if contact_loss(ev, self.settings):
+            return self._fall(w.x, w.z, w.t, w.t_ref, x_m, ev, gains, w.j, len(w.strikes) + 1,
+                              w.forces, until=dt, phase=w.phase)
+        w.forces.add(np.array([w.t]), ev[None, :])
+        x_p, rate = self.functions.resets[w.phase](x_m)
+        if not rate[0] < 0:
+            return (f"knee opened at t = {w.t + dt:.4f} s: the swing knee reached its stop "
+                    f"while bending (flexion rate {rate[0]:+.3g} rad/s), not closing onto it")
+        w.trace.add(w.t + dt, x_m, out[self.rows["tau"]], out[self.rows["q_d"]],
+                    np.abs(out[self.rows["e"]]).sum(), w.t_ref + dt)
+        w.j += 1
+        w.x, w.z, w.t_ref, w.t = x_p, z_m, w.t_ref + dt, w.t + dt
+        w.phase_events.append((w.t, self.phases[w.phase].name))
+        w.phase, w.guard = w.phase + 1, 1.0
+        return ""
 
     def through(self, gap_before: float):
         """The ``through`` argument of :func:`~gaitopt.control.events.first_stop` when the
@@ -212,7 +235,7 @@ class ClosedLoop:
         return None if self.through_least is None else (self.through_least, gap_before)
 
     def _fall(self, x, z, t, t_ref, x_next, events, gains, j: int, step: int,
-              forces: StanceContactLog, until: float | None = None) -> str:
+              forces: StanceContactLog, until: float | None = None, phase: int = 0) -> str:
         """The reason of a fall in the period from (x, z) at ``t``; a lift or slip located
         inside it (before ``until`` into the period: a touchdown), its extremes up to then
         recorded."""
@@ -220,7 +243,7 @@ class ClosedLoop:
         if not kind or not np.all(np.isfinite(events)):
             forces.add(np.array([t]), events[None, :])
             return fall_reason(x_next, events, t, self.spec.control_period, self.settings)
-        period = self.period_call(j)
+        period = self.period_call(j, phase)
         dt = locate_contact_loss(period, x, z, t_ref, until or self.spec.control_period,
                                  gains, self.settings, kind)
         ev = period(x, z, t_ref, dt, gains)[5]
@@ -228,19 +251,19 @@ class ClosedLoop:
         forces.lost(kind, t + dt, step, ev)
         return contact_loss_reason(kind, ev, t + dt, self.settings, step)
 
-    def period_call(self, j: int = 0):
+    def period_call(self, j: int = 0, phase: int = 0):
         """One control period as a call (x, z, t_ref, dt, gains) -> (x_next, z_next, tau,
-        e, q_d, events) of NumPy arrays (compiled when the loop is), with the study inputs
-        of period ``j`` (a study loop)."""
-        extra = self._extras(j)
-        return (lambda *a: self._period(*a, *extra)) if extra else self._period
+        e, q_d, events) of NumPy arrays (compiled when the loop is), in ``phase`` of the
+        step, with the study inputs of period ``j`` (a study loop)."""
+        extra, call = self._extras(j), self.functions.periods[phase]
+        return (lambda *a: call(*a, *extra)) if extra else call
 
-    def chunk_call(self, j: int = 0):
+    def chunk_call(self, j: int = 0, phase: int = 0):
         """``settings.chunk`` control periods as a call (x, z, t_ref, gains) -> (X, Z,
-        T_ref, OUT) of NumPy arrays (flattened column by column), with the study inputs
-        from period ``j`` (a study loop)."""
-        extra = self._extras(j, self.settings.chunk)
-        return (lambda *a: self._chunk(*a, *extra)) if extra else self._chunk
+        T_ref, OUT) of NumPy arrays (flattened column by column), in ``phase`` of the step,
+        with the study inputs from period ``j`` (a study loop)."""
+        extra, call = self._extras(j, self.settings.chunk), self.functions.chunks[phase]
+        return (lambda *a: call(*a, *extra)) if extra else call
 
     def touchdown(self, x_minus: np.ndarray, t_ref: float) -> list[np.ndarray]:
         """The true model's touchdown at the pre-impact state ``x_minus``: (foot_x,
@@ -311,34 +334,35 @@ class ClosedLoop:
         block = NOISE[j:j + periods]
         return (est, block[0]) if periods == 1 else (est, block.ravel())
 
-    def _advance(self, x, z, t_ref, gains, chunked: bool, j: int = 0):
-        """K periods from (x, z, t_ref), one row a period: the states after each, (K, 2n),
-        (K, n), (K,), and the per-period outputs (K, 3n + 7) (tau, e, q_d, events).  ``j``
-        counts the periods so far (the row of the study's noise)."""
+    def _advance(self, x, z, t_ref, gains, chunked: bool, j: int = 0, phase: int = 0):
+        """K periods from (x, z, t_ref) in ``phase``, one row a period: the states after
+        each, (K, 2n), (K, n), (K,), and the per-period outputs (K, 3n + 8) (tau, e, q_d,
+        events).  ``j`` counts the periods so far (the row of the study's noise)."""
         if chunked:
             K = self.settings.chunk
-            X, Z, TR, OUT = self._chunk(x, z, t_ref, gains, *self._extras(j, K))
+            X, Z, TR, OUT = self.functions.chunks[phase](x, z, t_ref, gains,
+                                                         *self._extras(j, K))
             return X.reshape(K, 2 * self.n), Z.reshape(K, self.n), TR, OUT.reshape(K, -1)
-        xn, zn, tau, e, qd, ev = self._period(x, z, t_ref, self.spec.control_period, gains,
-                                              *self._extras(j))
+        xn, zn, tau, e, qd, ev = self.functions.periods[phase](
+            x, z, t_ref, self.spec.control_period, gains, *self._extras(j))
         return (xn[None, :], zn[None, :], np.array([t_ref + self.spec.control_period]),
                 np.r_[tau, e, qd, ev][None, :])
 
     def _touchdown(self, trace: Trace, x, z, t, t_ref, out, gains, lifted: bool,
-                   j: int, ground, forces: StanceContactLog, step: int
+                   j: int, ground, forces: StanceContactLog, step: int, phase: int = 0
                    ) -> tuple[Contact | None, str]:
         """Locate the touchdown inside the period, check the stance foot's contact up to
         it, record the pre-impact sample, classify; ``contact.x_plus`` is the state after
         impact and relabelling (eqs. 2.46-2.47, the true model).  ``ground``: the tread's
         height under the swing foot (stairs).  Returns (contact, '') or, when the stance
         foot lifts or slips before the touchdown, (None, the fall's reason)."""
-        period = self.period_call(j)
+        period = self.period_call(j, phase)
         dt = locate_touchdown(period, x, z, t_ref, self.spec.control_period, gains, ground)
         x_hs, *_, ev = period(x, z, t_ref, dt, gains)
         kind = contact_loss(ev, self.settings)
         if kind:
             return None, self._fall(x, z, t, t_ref, x_hs, ev, gains, j, step, forces,
-                                    until=dt)
+                                    until=dt, phase=phase)
         forces.add(np.array([t]), ev[None, :])
         foot_x, foot_vy, F, v_old, x_plus, q_d = self._touch(
             x_hs, min(t_ref + dt, self.gait.step_period))
@@ -349,19 +373,19 @@ class ClosedLoop:
                              gap=ground_gap(ev, ground) if ground is not None else 0.0)
         return replace(c, x_plus=x_plus), ""
 
-    def _result(self, trace: Trace, step_start, strikes, reason: str, contact,
-                forces: StanceContactLog, wall: float, stance_x: np.ndarray) -> SimResult:
-        s = self.settings
-        n = self.n
-        t, X, tau, q_d, err, t_ref = trace.arrays(n)
+    def _result(self, w: Walk, reason: str, wall: float) -> SimResult:
+        s, n, strikes, forces = self.settings, self.n, w.strikes, w.forces
+        stance_x = np.array(w.stance_x)
+        t, X, tau, q_d, err, t_ref = w.trace.arrays(n)
         res = SimResult(
             t=t, q=X[:, :n], dq=X[:, n:], tau=tau, q_d=q_d, error=err, t_ref=t_ref,
-            step_start=np.array(step_start), step_times=np.array([c.t for c in strikes]),
+            step_start=np.array(w.step_start), step_times=np.array([c.t for c in strikes]),
             heel_strike_states=np.array([c.x_minus for c in strikes]).reshape(-1, 2 * n),
             steps_completed=len(strikes), fell=bool(reason), fall_reason=reason,
             controller=self.spec.name, uncertainty=self.uncertainty, eta=self.eta,
             wall_time_s=wall, compiled=self.compiled, heel_strikes=tuple(strikes),
-            contact=contact, stairs=self.stairs, stance_positions=stance_x)
+            contact=w.contact, stairs=self.stairs, stance_positions=stance_x,
+            phase_events=tuple(w.phase_events))
         met = metrics(res, self.spec.control_period, s.exclude_after_switch)
         met["stance_normal_force_min"] = forces.normal_min
         met["stance_friction_ratio_max"] = forces.ratio_max

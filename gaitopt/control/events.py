@@ -165,18 +165,23 @@ def fall_reason(x_next: np.ndarray, events: np.ndarray, t: float, Tf: float,
 
 
 def first_stop(t_ref: float, X: np.ndarray, T_ref_after: np.ndarray, events: np.ndarray,
-               step_period: float, settings, ground=None, through=None
+               step_period: float, settings, ground=None, through=None,
+               guard_before: float | None = None
                ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """Scan K periods (one row a period, states and reference clock *after* each): the
     index of the first that is late (starts more than twice the reference period into the
     step), falls or ends in a contact (K if none), with the reference clock at each
     period's start and the late and fall masks.  ``ground``: the ground's height under
     the swing foot as a function of its x (stairs; None: level).  ``through``: a swing
-    foot that passes through the ground (see :func:`contact_masks`)."""
+    foot that passes through the ground (see :func:`contact_masks`).  ``guard_before``: in
+    a phase that a guard ends, the guard's value at the start of the periods scanned (a
+    period in which it falls to 0 stops the scan too: :func:`guard_masks`)."""
     starts = np.empty(len(T_ref_after))
     starts[0], starts[1:] = t_ref, T_ref_after[:-1]
     late = starts > 2 * step_period
     touching = contact_masks(events, ground, through)
+    if guard_before is not None:
+        touching = touching | guard_masks(events, guard_before)
     fall = fall_masks(X, events, settings, touching)
     hit = np.flatnonzero(late | fall | touching)
     return (int(hit[0]) if len(hit) else len(starts)), starts, late, fall
@@ -199,6 +204,23 @@ def contact_masks(events: np.ndarray, ground=None, through=None) -> np.ndarray:
         before = np.r_[gap_before, gap[:-1]]
         touching &= (before > 0) & (events[:, _E["foot_x"]] >= least)
     return touching
+
+
+def guard_masks(events: np.ndarray, guard_before: float) -> np.ndarray:
+    """Which of K periods see the phase's guard (the ``phase_guard`` event: the swing knee's
+    flexion) fall from above 0 to 0 or below (``guard_before``: its value at the start of
+    the first period)."""
+    g = events[:, _E["phase_guard"]]
+    return (np.r_[guard_before, g[:-1]] > 0) & (g <= 0)
+
+
+def locate_guard(call, x, z, t_ref: float, Tf: float, gains) -> float:
+    """Time inside the period where the phase's guard reaches 0, to 1e-9 s."""
+    g0 = float(call(x, z, t_ref, 0.0, gains)[5][_E["phase_guard"]])
+    if g0 <= 0:
+        return 0.0
+    return first_crossing(lambda dt: -float(call(x, z, t_ref, dt, gains)[5][_E["phase_guard"]]),
+                          Tf, -g0, 1e-9)
 
 
 def ground_gap(events, ground=None) -> float:

@@ -27,7 +27,6 @@ from gaitopt.control.spec import ControllerSpec
 from gaitopt.core.gait import Gait
 from gaitopt.core.errors import SpecError
 from gaitopt.hzd.virtual_constraints import virtual_constraints
-from gaitopt.model.chain import ChainModel
 from gaitopt.model.robot import Robot
 
 # ------------------------------------------------------------------ laws
@@ -64,8 +63,6 @@ ZERO_TORQUE_NOT_IN_STUDIES = (
     "a zero_torque controller does not run in robustness studies (a study's samples are "
     "errors of the controller's model, and zero torque uses none); study ctc or smc "
     "controllers")
-NO_KNEE_LOCKS = ("the closed loop has no knee locks: a passive walker with knee locks "
-                 "(knee_lock = true) walks in gaitopt limit-cycle, whose step map has them")
 HZD_NOT_IN_STUDIES = ("an hzd_io controller does not run in robustness studies (a study's "
                       "estimates enter a computed-torque or sliding-mode law at run time); "
                       "study ctc or smc controllers")
@@ -74,11 +71,8 @@ HZD_NOT_IN_STUDIES = ("an hzd_io controller does not run in robustness studies (
 def check_actuation(robot: Robot, spec: ControllerSpec) -> None:
     """Refuse a controller the robot's motors cannot realise: computed torque and sliding
     mode command every coordinate (the stance ankle included), ``hzd_io`` every joint but
-    the ankle (it applies none there); ``zero_torque`` any robot without knee locks."""
+    the ankle (it applies none there); ``zero_torque`` any robot."""
     if spec.kind == "zero_torque":
-        if isinstance(robot, ChainModel) and robot.spec.knee_lock:
-            raise SpecError(f"{NO_KNEE_LOCKS}; {robot.name} has them",
-                            source=spec.source, key="controller.kind")
         return
     if spec.kind == "hzd_io":
         if not all(robot.actuated[1:]):

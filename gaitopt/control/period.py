@@ -7,8 +7,10 @@
 over the period, the thesis's T_f = 0.002 s; or recomputed at every integrator stage with
 ``hold = False``), and integrates single support (eq. 2.19 with the *true* model) with
 ``substeps`` fixed RK4 steps.  ``events`` (rows :data:`EVENT_NAMES`) are the swing foot's
-x, height and vertical velocity, the hip height and the torso angle θ3 at the end of the
-period, and the stance foot's contact force over the period: the least normal force and
+x, height and vertical velocity, the hip height, the torso angle θ3 and the phase's guard
+(:class:`~gaitopt.model.phases.Phase`: the swing knee's flexion of a knee-free phase, 1
+for a phase the heel strike ends) at the end of the period, and the stance foot's contact
+force over the period: the least normal force and
 the largest friction ratio |F_t| / F_n at the ends of every RK4 step (``substeps + 1``
 instants from the period's start to its end, each with the torque applied there), so a
 force that dips between two control samples is seen (a dense DOP853 reference agrees to
@@ -23,11 +25,12 @@ from __future__ import annotations
 
 import casadi as ca
 
+from gaitopt.model.phases import Phase
 from gaitopt.model.robot import Robot
 
 #: Rows of the ``events`` output.
 EVENT_NAMES = ("foot_x", "foot_y", "foot_vy", "hip_height", "torso_angle", "normal_force",
-               "friction_ratio")
+               "friction_ratio", "phase_guard")
 
 
 def out_rows(n: int) -> dict[str, slice]:
@@ -42,10 +45,12 @@ OUT_ROWS = out_rows(5)
 
 
 def build_period(model: Robot, kind: str, law: ca.Function, reference: ca.Function,
-                 substeps: int, hold: bool) -> ca.Function:
-    """The period Function of a parametric ``kind`` law (``ctc`` or ``smc``, see
+                 substeps: int, hold: bool, phase: Phase | None = None,
+                 suffix: str = "") -> ca.Function:
+    """The period Function of a parametric ``kind`` law (see
     :func:`gaitopt.control.laws.parametric_law`) on the true ``model`` (any robot of n
-    coordinates: x has 2n rows, z and tau n).
+    coordinates: x has 2n rows, z and tau n), in one ``phase`` of its step (its locks held;
+    default: every joint free); ``suffix`` ends the Function's name.
 
     A law with a runtime ``model`` input (a robustness study's) gives a period with two
     more inputs, ``model`` (the estimate's link parameters) and ``noise`` (2n: added to
@@ -74,8 +79,9 @@ def build_period(model: Robot, kind: str, law: ca.Function, reference: ca.Functi
         return tau, e, qd
 
     xs, us = ca.SX.sym("x", 2 * n), ca.SX.sym("u", n)
+    dynamics = model.forward_dynamics if phase is None else phase.forward_dynamics
     f = ca.Function("plant_ode", [xs, us],
-                    [ca.vertcat(xs[n:], model.forward_dynamics(xs[:n], xs[n:], us))])
+                    [ca.vertcat(xs[n:], dynamics(xs[:n], xs[n:], us))])
     tau0, dz0, qd0 = torque(x, t_ref)
     e0 = x[:n] - qd0
     contact = stance_contact_function(model)
@@ -106,8 +112,10 @@ def build_period(model: Robot, kind: str, law: ca.Function, reference: ca.Functi
     hip = model.hip(qn)[1]
     normal = ca.mmin(ca.vertcat(*[fn for fn, _ in forces]))
     ratio = ca.mmax(ca.vertcat(*[r for _, r in forces]))
-    events = ca.vertcat(foot[0], foot[1], foot_vy, hip, model.torso_angle(qn), normal, ratio)
-    suffix = "_study" if study else ""
+    guard = 1.0 if phase is None or phase.guard is None else phase.guard(qn)
+    events = ca.vertcat(foot[0], foot[1], foot_vy, hip, model.torso_angle(qn), normal, ratio,
+                        guard)
+    suffix = ("_study" if study else "") + suffix
     return ca.Function(f"closed_loop_{kind}{suffix}", [x, z, t_ref, dt, gains, *extra],
                        [xk, z_next, tau0, e0, qd0, events],
                        ["x", "z", "t_ref", "dt", "gains", *(["model", "noise"] if study else [])],
@@ -173,18 +181,21 @@ def build_push(model: Robot) -> ca.Function:
                        ["x_plus", "ground_impulse"])
 
 
-def build_touchdown(model: Robot, reference: ca.Function) -> ca.Function:
+def build_touchdown(model: Robot, reference: ca.Function,
+                    impact: ca.Function | None = None) -> ca.Function:
     """What a touchdown needs, in one call of generated C::
 
         touchdown(x_minus, t_ref) -> (foot_x, foot_vy, impulse, old_foot_vy, x_plus, q_d)
 
     the swing foot's x and vertical velocity, the impact impulse (tangential, normal) and
     the old stance foot's vertical velocity after impact (eq. 2.46, 7-DOF flight model),
-    the state after impact and relabelling (eq. 2.47), and the reference at t_ref."""
+    the state after impact and relabelling (eq. 2.47), and the reference at t_ref.
+    ``impact``: the heel strike of the phase it ends (its locks held; default the robot's
+    ``impact_full``)."""
     n = model.n
     x, t = ca.MX.sym("x_minus", 2 * n), ca.MX.sym("t_ref")
     q, dq = x[:n], x[n:]
-    dq_plus, F, v_old = model.impact_full(q, dq)
+    dq_plus, F, v_old = (impact or model.impact_full)(q, dq)
     q_next, dq_next = model.relabel(q, dq_plus)           # the transition, eq. 2.47
     return ca.Function("touchdown", [x, t],
                        [model.swing_foot(q)[0], model.swing_foot_velocity(q, dq)[1], F,

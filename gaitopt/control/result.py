@@ -29,6 +29,8 @@ class SimResult:
         eta: the SMC switching gains used [N m] (None for CTC).
         wall_time_s: wall time of the loop itself [s].
         stairs: the stairs walked (:class:`~gaitopt.control.stairs.Stairs`), or None;
+        phase_events: (t, the phase it ended) of every event inside a step (a knee
+            strike ends the ``knee free`` phase), in time order.
         stance_positions: the stance foot's x along the ground at the start of each step
             and after the last heel strike [m].
     """
@@ -56,3 +58,4 @@ class SimResult:
     metrics: dict = field(default_factory=dict)
     stairs: Stairs | None = None
     stance_positions: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    phase_events: tuple = ()
