@@ -3,7 +3,7 @@ chain equals BipedModel, physics invariants of the compass gait, and its passive
 cycle with Floquet multipliers by sensitivities against finite differences.
 
 Tolerances: identities 1e-12 (matrices), 1e-9 (transition: a linear solve), energy over a
-passive step 1e-9 J (CVODES at 1e-14), angular momentum through the impact 1e-10.
+passive step 1e-9 J (SciPy's DOP853 at 1e-12), angular momentum through the impact 1e-10.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import pytest
 
 import thesis_forms as tf
 
-from gaitopt.analysis.passive import PassiveStepMap
+from gaitopt.analysis.passive import PassiveWalker
 from gaitopt.model.biped import BipedModel
 from gaitopt.model.chain import ChainModel
 from gaitopt.model.chain_spec import ChainSpec, Link, parse_chain, thesis_chain
@@ -78,19 +78,18 @@ def test_compass_gait_physics(compass, rng):
 
 
 def test_passive_energy_is_conserved_over_a_step(compass):
-    P = PassiveStepMap(compass)
     x0 = COMPASS_GUESS
-    xT = np.array(P.flow(x0, 0.7)).ravel()
+    xT = tf.passive_flow(compass, x0, 0.7)
     E0, E1 = (float(compass.energy(x[:2], x[2:])) for x in (x0, xT))
     assert abs(E1 - E0) < 1e-9
 
 
 def test_compass_gait_limit_cycle_and_multipliers(compass):
-    P = PassiveStepMap(compass)
-    lc = P.limit_cycle(COMPASS_GUESS, 0.73)
+    P = PassiveWalker(compass)
+    lc = P.limit_cycle(COMPASS_GUESS)
     assert lc.residual < 1e-10 and lc.stable
     # a fixed point of the step map, walked by the event-located step
-    x1, T = P.step(lc.fixed_point)
+    x1, T, _ = P.step(lc.fixed_point)
     assert np.abs(x1 - lc.fixed_point).max() < 1e-9 and abs(T - lc.step_period) < 1e-9
     # the step descends the slope: heel strike on the slope, symmetric posture
     assert abs(lc.fixed_point[0] - lc.fixed_point[1]) < 1e-9 and lc.step_length > 0.3
@@ -163,13 +162,12 @@ def test_every_robot_file_is_physical(path, rng):
     from gaitopt.model.chain_spec import load_chain
     spec = load_chain(path)
     m = ChainModel(spec, 0.02)
-    P = PassiveStepMap(m)
     n = spec.n
     for _ in range(2):
         th, dth = rng.normal(scale=0.3, size=n), rng.normal(scale=0.5, size=n)
         D = np.array(m.mass_matrix(th))
         assert np.linalg.eigvalsh(D).min() > 0
-        xT = np.array(P.flow(np.r_[th, dth], 0.05)).ravel()
+        xT = tf.passive_flow(m, np.r_[th, dth], 0.05)
         E0, E1 = float(m.energy(th, dth)), float(m.energy(xT[:n], xT[n:]))
         assert abs(E1 - E0) < 1e-9 * max(1.0, abs(E0))
         foot = np.array(m.swing_foot(th)).ravel()
@@ -201,7 +199,7 @@ def test_compass_gait_cycle_as_commonly_quoted_from_goswami_1998():
     checked against the paper, which could not be opened here.)"""
     from dataclasses import replace
     gamma = np.radians(3.0)
-    lc = PassiveStepMap(ChainModel(replace(COMPASS, g=9.8), gamma)).limit_cycle(COMPASS_GUESS, 0.73)
+    lc = PassiveWalker(ChainModel(replace(COMPASS, g=9.8), gamma)).limit_cycle(COMPASS_GUESS)
     st, sw, w_st, w_sw = lc.fixed_point
     ours = np.abs([sw - gamma, st + gamma, w_sw, w_st])
     assert np.abs(ours - [0.3234, 0.2187, 0.3772, 1.0918]).max() < 5e-5

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaitopt.analysis.passive import PassiveStepMap
+from gaitopt.analysis.passive import PassiveWalker
 from gaitopt.model.chain import ChainModel, joint_map
 from gaitopt.model.chain_spec import load_chain
 from gaitopt.nlp.chain_gait import ChainGaitSpec, solve_chain_gait
@@ -37,7 +37,7 @@ def test_compass_gait_nlp_converges_to_the_passive_limit_cycle():
     passive one: the NLP's torque goes to zero at the trapezoid's second order and its
     step time and rates to those of the limit cycle found by Newton on the step map."""
     model = _robot("compass-gait", SLOPE3)
-    lc = PassiveStepMap(model).limit_cycle(np.array([-0.27, -0.27, 1.09, -0.38]), 0.73)
+    lc = PassiveWalker(model).limit_cycle(np.array([-0.27, -0.27, 1.09, -0.38]))
     spec = dict(step_length=lc.step_length, ground=False, period_min=0.5, period_max=1.0,
                 scheme="trapezoidal")
     g40 = solve_chain_gait(model, ChainGaitSpec(intervals=40, **spec))

@@ -94,7 +94,7 @@ def test_compass_gait_walks_down_stairs(tmp_path):
     M g |h| (passive: energy is conserved between impacts)."""
     import json
     from gaitopt.app.cli import main
-    from gaitopt.analysis.passive import PassiveStepMap
+    import thesis_forms as tf
     from gaitopt.model.chain import ChainModel
     from gaitopt.model.chain_spec import load_chain
     out = tmp_path / "stairs"
@@ -104,9 +104,8 @@ def test_compass_gait_walks_down_stairs(tmp_path):
     assert s["stable"] and s["residual"] < 1e-10 and s["step_height"] == -0.028
     spec = load_chain(ROOT / "problems/robots/compass-gait.toml")
     model = ChainModel(spec, 0.0)
-    P = PassiveStepMap(model, step_height=-0.028)
     x, T, n = np.array(s["fixed_point"]), s["step_period"], spec.n
-    xT = np.array(P.flow(x, T)).ravel()
+    xT = tf.passive_flow(model, x, T)          # DOP853: apart from the loop's RK4
     foot = np.array(model.swing_foot(xT[:n])).ravel()
     assert foot[1] == pytest.approx(-0.028, abs=1e-10) and foot[0] == pytest.approx(
         s["step_length"], abs=1e-12)
@@ -172,10 +171,10 @@ def test_computed_torque_walks_up_and_down_stairs(model, on_stairs):
 def test_a_level_gait_on_stairs_hits_the_first_riser(model):
     """A level-ground gait (clearance 3 cm) walked up stairs of 5 cm: the swing foot meets
     the front of the next stair below its tread, which is a fall, not a heel strike; the
-    step map refuses a stairs gait with a clear error."""
+    step map (every step from the middle of its tread) meets the same riser."""
     from gaitopt.analysis.step_map import StepMap
     from gaitopt.control.stairs import Stairs
-    from gaitopt.core.errors import SpecError
+    from gaitopt.core.errors import SolverError
     problem = {**SMOOTH, "nlp": {**SMOOTH["nlp"], "intervals": 24}}
     nlp, res = solve_problem(parse_problem(problem, "level.toml"), model)
     assert res.success
@@ -184,5 +183,7 @@ def test_a_level_gait_on_stairs_hits_the_first_riser(model):
     r = ClosedLoop(model, ctc, res.gait, Uncertainty.case("none"), stairs=stairs).run(3)
     assert r.fell and r.steps_completed == 0 and "front of a stair" in r.fall_reason
     assert r.contact is not None and r.contact.foot_x == pytest.approx(0.15, abs=1e-6)
-    with pytest.raises(SpecError, match="stairs"):
-        StepMap(ClosedLoop(model, ctc, res.gait, Uncertainty.case("none"), stairs=stairs))
+    step_map = StepMap(ClosedLoop(model, ctc, res.gait, Uncertainty.case("none"),
+                                  stairs=stairs))
+    with pytest.raises(SolverError, match="front of a stair"):
+        step_map(np.r_[res.gait.q[0], res.gait.dq[0]], jacobian=False)

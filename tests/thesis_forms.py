@@ -142,3 +142,16 @@ def step_map_multipliers_by_differences(step, x, h: float = 1e-6) -> np.ndarray:
         e = np.eye(n)[i] * h
         J[:, i] = (step(x + e)[0] - step(x - e)[0]) / (2 * h)
     return np.sort(np.abs(np.linalg.eigvals(J)))[::-1]
+
+
+def passive_flow(model, x0, T: float) -> np.ndarray:
+    """The unactuated chain's state after T from x0 by SciPy's DOP853 (rtol = atol =
+    1e-12): an integrator apart from the closed loop's fixed-step RK4."""
+    from scipy.integrate import solve_ivp
+    n = model.n
+
+    def f(t, x):
+        return np.r_[x[n:], np.array(model.forward_dynamics(x[:n], x[n:],
+                                                             np.zeros(n))).ravel()]
+    return solve_ivp(f, (0.0, T), np.asarray(x0, float), method="DOP853", rtol=1e-12,
+                     atol=1e-12).y[:, -1]

@@ -1,33 +1,52 @@
-"""Passive walking down a slope or down stairs: the step map of an unactuated chain biped, its fixed
-point (the passive limit cycle) and Floquet multipliers by CVODES sensitivities.
+"""Passive walking down a slope or down stairs: a walker's limit cycle as the fixed point
+of the one closed loop's step map (:mod:`gaitopt.analysis.step_map`) under the zero-torque
+law, and its Floquet multipliers by the map's sensitivities.
 
-The state just after a heel strike x⁺ = (θ, θ̇) is integrated with τ = 0 for a time T
-(the flow ẋ = T f(x) over [0, 1], CVODES with forward sensitivities), the swing foot then
-touches the slope, g(x⁻) = y_foot = 0, and the impact and support exchange give the next
-x⁺ = Δ(x⁻).  A limit cycle solves, for (x⁺, T),
+The walker is the :class:`~gaitopt.control.closed_loop.ClosedLoop` every controlled robot
+walks, with τ = 0: the plant by fixed-step RK4 (h = 0.5 ms, in the model's time unit), the
+phases of its step (:mod:`gaitopt.model.phases`: a knee-locked walker's knee strike, then
+its heel strike of rigid legs), each event located and polished by Newton to machine
+precision and checked physical where it happens, the impact and the support exchange.  A
+cycle solves P(x) − x = 0 by Newton with the sensitivity Jacobian (:func:`~gaitopt.analysis
+.stability.fixed_point`); its multipliers are those of DP on the post-impact manifold (the
+swing foot on the ground; for rigid legs both knees straight and still), and the
+structural zero of the heel strike's guard is listed last.
 
-    Δ(φ_T(x⁺)) - x⁺ = 0,     g(φ_T(x⁺)) = 0,
+Conventions of the passive-walking literature: the stance foot is pinned (its contact
+force is recorded, not enforced); a leg without a knee passes through the ground while the
+legs pass each other (a heel strike is the foot coming down onto the ground ahead); on
+stairs every step lands on the next tread (``step_height`` m above the last along the
+slope's normal).
 
-by Newton's method with the exact Jacobian (the integrator's sensitivities and AD of Δ).
-The Floquet multipliers are the eigenvalues of the step map's Jacobian with the step time
-eliminated (the event-time correction of the saltation rule):
-
-    dP/dx = DΔ (Φ - f ∂g/∂x Φ / (∂g/∂x f)),   Φ = ∂φ_T/∂x,  f = ẋ at x⁻.
-
-Foot scuffing while the legs pass each other is ignored, as in the passive-walking
-literature: a heel strike needs the swing foot ahead of the stance foot.
+The section of a problem file (``[passive] guess``, the cycle's ``fixed_point``) is the
+chain's angles and rates, or for rigid legs (knee locks) the legs' angles and rates
+(stance leg, [torso,] swing leg): :meth:`PassiveWalker.to_full` and
+:meth:`PassiveWalker.to_section` map between the two.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
-import casadi as ca
 import numpy as np
 
+from gaitopt.analysis.stability import fixed_point, section_multipliers
+from gaitopt.analysis.step_map import StepMap
+from gaitopt.control.closed_loop import ClosedLoop
+from gaitopt.control.result import SimResult
+from gaitopt.control.settings import SimulationSettings
+from gaitopt.control.spec import ControllerSpec
+from gaitopt.control.stairs import Stairs
 from gaitopt.core.errors import SolverError
 from gaitopt.core.gait import Gait, HeelStrike
 from gaitopt.model.chain import ChainModel
-from gaitopt.model.phases import step_phases
+from gaitopt.model.phases import rigid_leg_map, step_phases
+
+#: Half the longest step a passive walk may take [s, or the model's time unit].
+PERIOD_HALF = 10.0
+
+#: The zero-torque law of every passive walk: RK4 steps of 0.5 ms (two a period).
+ZERO_TORQUE = ControllerSpec(name="passive", kind="zero_torque", lam=1.0,
+                             control_period=0.001)
 
 
 @dataclass(frozen=True)
@@ -35,10 +54,11 @@ class LimitCycle:
     """A passive limit cycle.
 
     Attributes:
-        fixed_point: the post-impact state (θ, θ̇) of the cycle.
+        fixed_point: the post-impact state of the cycle, on the problem's section.
         step_period: T [s, or √(l/g) units for a nondimensional model].
-        multipliers: eigenvalues of the step map's Jacobian (complex).
-        residual: |P(x*) - x*| + |g| at the fixed point.
+        multipliers: the Floquet multipliers (complex), largest first; the last is the
+            structural zero of the heel strike's guard.
+        residual: max |P(x*) − x*| at the fixed point.
         step_length: the distance along the slope from the stance foot to the swing foot
             at heel strike [m].
         speed: step_length / step_period.
@@ -78,202 +98,168 @@ class LimitCycle:
                 "newton_iterations": self.newton_iterations, **self.details}
 
 
-class PassiveStepMap:
-    """The step map of an unactuated chain model (built once: the flow with sensitivities,
-    the guard and the impact as CasADi Functions)."""
+class PassiveWalker:
+    """An unactuated chain on a slope or stairs, walked by the one closed loop with zero
+    torque; build once (one compiled loop and step map per robot and terrain, whatever
+    the start state)."""
 
-    def __init__(self, model: ChainModel, tol: float = 1e-14, step_height: float = 0.0):
-        """``step_height``: stairs, each ``step_height`` m above the last along the slope's
-        normal (negative: down); the heel strike is y_foot = step_height.  The dynamics,
-        the impact and the relabelling do not change (coordinates are relative to the
-        stance foot)."""
-        self.model = model
-        self.step_height = h_step = float(step_height)
+    def __init__(self, model: ChainModel, step_height: float = 0.0):
+        self.model, self.step_height = model, float(step_height)
+        self.phases = step_phases(model)
+        self.rigid = len(self.phases) > 1
         n = model.n
-        x, T = ca.SX.sym("x", 2 * n), ca.SX.sym("T")
-        f = ca.vertcat(x[n:], model.forward_dynamics(x[:n], x[n:], ca.DM.zeros(n)))
-        self.vector_field = ca.Function("passive_f", [x], [f])
-        flow = ca.integrator("passive_flow", "cvodes", {"x": x, "p": T, "ode": T * f}, 0.0, 1.0,
-                             {"abstol": tol, "reltol": tol, "max_num_steps": 100000})
-        xs, Ts = ca.MX.sym("x", 2 * n), ca.MX.sym("T")
-        xT = flow(x0=xs, p=Ts)["xf"]
-        self.flow = ca.Function("passive_phi", [xs, Ts], [xT])
-        foot = model.swing_foot(xT[:n])
-        q_next, dq_next = model.transition(xT[:n], xT[n:])
-        x_next = ca.vertcat(q_next, dq_next)
-        r = ca.vertcat(x_next - xs, foot[1] - h_step)
-        z = ca.vertcat(xs, Ts)
-        self.residual = ca.Function("passive_residual", [z], [r, ca.jacobian(r, z)])
-        # step map Jacobian with the event time eliminated
-        Phi = ca.jacobian(xT, xs)
-        fT = self.vector_field(xT)
-        gx = ca.jacobian(model.swing_foot(xs[:n])[1], xs)
-        gx_T = ca.substitute(gx, xs, xT)
-        DDelta = ca.jacobian(ca.vertcat(*model.transition(xs[:n], xs[n:])), xs)
-        DDelta_T = ca.substitute(DDelta, xs, xT)
-        J = ca.mtimes(DDelta_T, Phi - ca.mtimes(fT, ca.mtimes(gx_T, Phi))
-                      / ca.mtimes(gx_T, fT))
-        self.jacobian = ca.Function("passive_jacobian", [xs, Ts], [J, foot, x_next])
-        self._scan = self._scan_function(model)
+        T = rigid_leg_map(model) if self.rigid else np.eye(n)
+        self._full = np.kron(np.eye(2), T)                    # section -> (θ, θ̇)
+        # its left inverse (TᵀT)⁻¹Tᵀ: halves of a leg's two angles, exact in floating point
+        self._section = np.kron(np.eye(2), np.linalg.solve(T.T @ T, T.T))
+        # a heel strike must land 1 mm ahead at least, within 2 x PERIOD_HALF of the step's
+        # start; on stairs on the next tread, which reaches from 1 mm ahead on and on
+        L = model.leg_length
+        settings = SimulationSettings(stance_foot="pinned", min_hip_height=0.35 * L,
+                                      min_step_length_fraction=1e-3 / L)
+        stairs = (Stairs(height=self.step_height, tread=1e6, first_edge=1e-3)
+                  if self.step_height else None)
+        self.loop = ClosedLoop(model, ZERO_TORQUE, self._reference(), settings=settings,
+                               stairs=stairs)
+        self.map = StepMap(self.loop)
 
-    @staticmethod
-    def _scan_function(model: ChainModel):
-        n = model.n
-        x, h = ca.SX.sym("x", 2 * n), ca.SX.sym("h")
-        f = lambda xx: ca.vertcat(xx[n:], model.forward_dynamics(xx[:n], xx[n:], ca.DM.zeros(n)))
-        k1 = f(x)
-        k2 = f(x + h / 2 * k1)
-        k3 = f(x + h / 2 * k2)
-        k4 = f(x + h * k3)
-        xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return ca.Function("passive_rk4", [x, h], [xn, model.swing_foot(xn[:n])])
+    def _reference(self) -> Gait:
+        """What the loop asks of a reference: a step time (a heel strike later than twice
+        it is a fall) and a step length (a heel strike lands at least
+        ``min_step_length_fraction`` of it ahead); zero torque follows none."""
+        n, L = self.model.n, self.model.leg_length
+        zeros = np.zeros((2, n))
+        return Gait(t=np.array([0.0, PERIOD_HALF]), q=zeros, dq=zeros, ddq=zeros, tau=zeros,
+                    K=np.zeros(2), P=np.zeros(2), V=np.zeros(2),
+                    foot=np.array([[-L, 0.0], [L, 0.0]]), source="passive", status="start",
+                    info={"robot_record": self.model.spec.as_dict(),
+                          "slope": self.model.slope})
 
-    def first_heel_strike_time(self, x0, T_max: float, dt: float = 1e-3,
-                               min_ahead: float = 1e-3) -> float:
-        """The first time the swing foot reaches the slope ahead of the stance foot, while
-        descending (a scan with RK4, then the crossing by linear interpolation)."""
-        x = np.asarray(x0, float)
-        y_prev, t = None, 0.0
-        for _ in range(int(T_max / dt)):
-            xn, foot = self._scan(x, dt)
-            foot = np.array(foot).ravel()
-            t += dt
-            y = foot[1] - self.step_height
-            if y_prev is not None and y_prev > 0 >= y and foot[0] > min_ahead:
-                return t - dt * y / (y - y_prev)
-            y_prev, x = y, np.array(xn).ravel()
-            if not np.all(np.isfinite(x)):
-                break
-        raise SolverError(f"no heel strike within {T_max:g} s from this state (the walker "
-                          "falls or stops)")
+    def to_full(self, s) -> np.ndarray:
+        """The chain's state (θ, θ̇) of a section state."""
+        return self._full @ np.asarray(s, float)
 
-    def step(self, x0, T_max: float = 20.0) -> tuple[np.ndarray, float]:
-        """One passive step from the post-impact state x0: the next post-impact state and
-        the step time (the heel strike located by the scan, then Newton on T)."""
-        n = self.model.n
-        T = self.first_heel_strike_time(x0, T_max)
-        for _ in range(30):                     # Newton on T: one integration a step
-            xT = np.array(self.flow(x0, T)).ravel()
-            y = float(np.array(self.model.swing_foot(xT[:n])).ravel()[1]) - self.step_height
-            if abs(y) < 1e-14:
-                break
-            vy = float(np.array(self.model.swing_foot_velocity(xT[:n], xT[n:])).ravel()[1])
-            T -= y / vy
-            xT = None
-        if xT is None:
-            xT = np.array(self.flow(x0, T)).ravel()
-        q_next, dq_next = self.model.transition(xT[:n], xT[n:])
-        return np.r_[np.array(q_next).ravel(), np.array(dq_next).ravel()], T
+    def to_section(self, x) -> np.ndarray:
+        return self._section @ np.asarray(x, float)
 
-    def iterate(self, x0, steps: int) -> tuple[np.ndarray, float]:
-        """Walk ``steps`` passive steps from x0 (towards a stable cycle)."""
-        x, T = np.asarray(x0, float), float("nan")
-        for _ in range(steps):
-            x, T = self.step(x)
-        return x, T
+    def step(self, s, jacobian: bool = False):
+        """One passive step from the section state ``s``: the next section state, the step
+        time and (``jacobian``) ∂P/∂s.  SolverError when the walker falls or scuffs."""
+        st = self.map(self.to_full(s), jacobian)
+        J = None if st.jacobian is None else self._section @ st.jacobian @ self._full
+        return self.to_section(st.x_plus), st.period, J
 
-    def limit_cycle(self, x0, T0: float | None = None, max_iter: int = 40,
-                    tol: float = 1e-12) -> LimitCycle:
-        """Newton from the guess ``x0`` (post-impact state) and step time ``T0`` (found by a
-        scan when None)."""
-        x0 = np.asarray(x0, float)
-        if T0 is None:
-            T0 = self.first_heel_strike_time(x0, 20.0)
-        z, res_norm, it = newton_fixed_point(lambda v: self.residual(v), np.r_[x0, T0],
-                                             n_times=1, max_iter=max_iter, tol=tol)
-        x_star, T = z[:-1], float(z[-1])
-        Jm, foot, _ = (np.array(v) for v in self.jacobian(x_star, T))
-        if float(foot.ravel()[0]) < 1e-3:
+    def limit_cycle(self, s0, tol: float = 1e-11, max_iter: int = 40) -> LimitCycle:
+        """Newton from the section state ``s0``."""
+        x, st, history = fixed_point(self.map, self.to_full(s0), tol=tol, max_iter=max_iter)
+        if st.length < 1e-3:
             raise SolverError("Newton converged to a standstill (no step length), not to a "
                               "walking cycle: start nearer the cycle")
-        mult = np.linalg.eigvals(Jm)
-        mult = mult[np.argsort(-np.abs(mult))]
-        L = float(foot.ravel()[0])
-        return LimitCycle(fixed_point=x_star, step_period=T, multipliers=mult,
-                          residual=res_norm, step_length=L, speed=L / T,
-                          newton_iterations=it, slope=self.model.slope,
-                          step_height=self.step_height)
+        mult, trivial = section_multipliers(st.jacobian, self.map.section_normals(x))
+        lc = LimitCycle(fixed_point=self.to_section(x), step_period=st.period,
+                        multipliers=np.r_[mult, trivial], residual=history[-1],
+                        step_length=st.length, speed=st.length / st.period,
+                        newton_iterations=len(history) - 1, slope=self.model.slope,
+                        step_height=self.step_height)
+        if not self.rigid:
+            return lc
+        return replace(lc, details=knee_strike_details(self, self.walk(lc)))
 
-    def trajectory(self, lc: LimitCycle, samples: int = 400):
-        """The cycle sampled: t, θ (samples+1, n), θ̇."""
+    def walk(self, lc: LimitCycle) -> SimResult:
+        """One step of the loop from the cycle's fixed point: the cycle sampled every 0.5
+        ms, each event's instant twice (before and after), the heel strike at the step
+        map's time and state (polished to machine precision; the run locates it to 1e-9
+        s)."""
+        x = self.to_full(lc.fixed_point)
+        sim = self.loop.run(1, start=x)
+        if sim.fell:
+            raise SolverError(f"the cycle does not walk: {sim.fall_reason}")
+        st = self.map(x, False)
         n = self.model.n
-        t = np.linspace(0.0, lc.step_period, samples + 1)
-        X = sample_flow(self.vector_field, 2 * n, samples)(lc.fixed_point, lc.step_period)
-        return t, X[:, :n], X[:, n:]
+        t, q, dq = sim.t.copy(), sim.q.copy(), sim.dq.copy()
+        t[-1], q[-1], dq[-1] = st.period, st.x_minus[:n], st.x_minus[n:]
+        strike = replace(sim.heel_strikes[0], t=st.period, x_minus=st.x_minus,
+                         x_plus=st.x_plus)
+        return replace(sim, t=t, q=q, dq=dq, step_times=np.array([st.period]),
+                       heel_strike_states=st.x_minus[None, :], heel_strikes=(strike,))
+
+    def trajectory(self, lc: LimitCycle, sim: SimResult | None = None):
+        """One step of the cycle: t, θ, θ̇ and, for rigid legs, the phase of each sample
+        (0 knee free, 1 locked)."""
+        sim = self.walk(lc) if sim is None else sim
+        if not self.rigid:
+            return sim.t, sim.q, sim.dq
+        return sim.t, sim.q, sim.dq, phase_of_samples(sim)
 
 
-def cycle_gait(step_map, lc: LimitCycle, samples: int = 400) -> Gait:
-    """A passive cycle (of a :class:`PassiveStepMap` or a
-    :class:`~gaitopt.analysis.kneed_passive.KneedStepMap`) as the
-    :class:`~gaitopt.core.gait.Gait` the closed loop walks with the zero-torque law (and
-    the step map analyses): θ, θ̇, θ̈ of one step on a grid of about ``samples`` instants
-    (a knee strike repeats its time: before and after), zero torques, the energies, the
-    swing foot and the heel strike, with the robot's record, the slope and the stairs."""
-    model = step_map.model
+def phase_of_samples(sim: SimResult) -> np.ndarray:
+    """The phase (0, 1, ...) of each sample of a one-step walk: an event's instant is
+    sampled twice, the first sample before it, the second after."""
+    phase = np.zeros(len(sim.t), int)
+    for t_event, _ in sim.phase_events:
+        first = int(np.searchsorted(sim.t, t_event, side="left"))
+        phase[first + 1:] += 1
+    return phase
+
+
+def knee_strike_details(walker: PassiveWalker, sim: SimResult) -> dict:
+    """The knee strike, the locks' torques and the swing foot's clearance of a knee-locked
+    cycle, from one walked step (``details["knee_strike"]`` of its LimitCycle)."""
+    model, (free, locked) = walker.model, walker.phases
     n = model.n
-    t, th, dth, *phase = step_map.trajectory(lc, samples)
-    phases = step_phases(model)
-    which = (np.asarray(phase[0], int) if phase else np.zeros(len(t), int))
-    ddth = np.array([np.array(phases[p].forward_dynamics(a, b, np.zeros(n))).ravel()
-                     for p, a, b in zip(which, th, dth)])
+    phase = phase_of_samples(sim)
+    k = int(np.flatnonzero(phase == 1)[0])              # the first sample after the strike
+    xm, xp = np.r_[sim.q[k - 1], sim.dq[k - 1]], np.r_[sim.q[k], sim.dq[k]]
+    zero = np.zeros(n)
+    torque = [np.array((free, locked)[p].lock_torque(q, dq, zero)).ravel()
+              for p, q, dq in zip(phase, sim.q, sim.dq)]
+    stance = min(float(tq[0]) for tq in torque)
+    swing = min(float(tq[1]) for tq, p in zip(torque, phase) if p == 1)
+    feet = np.array(model.swing_foot(sim.q.T)).T
+    x0, x1 = feet[0, 0], feet[-1, 0]
+    mid = (feet[:, 0] > x0 + 0.1 * (x1 - x0)) & (feet[:, 0] < x1 - 0.1 * (x1 - x0))
+    energy = lambda x: float(model.energy(x[:n], x[n:]))          # noqa: E731
+    hs = sim.heel_strikes[0]
+    t_knee = sim.t[k]
+    closing = float(locked.locks[1] @ sim.dq[k - 1])        # d(swing flexion)/dt
+    return {"knee_strike": {
+        "time": float(t_knee), "time_after_knee_strike": float(sim.step_times[0] - t_knee),
+        "closing_rate": closing, "kinetic_energy_lost": energy(xm) - energy(xp),
+        "stance_knee_lock_torque_min": stance, "stance_knee_needs_latch": stance < 0,
+        "swing_knee_lock_torque_min": swing,
+        "swing_foot_min_height_mid_swing": float(feet[mid, 1].min() - walker.step_height),
+        "swing_knee_needs_latch": bool(swing < 0),
+        "heel_strike_impulse": np.asarray(hs.impulse, float).tolist(),
+        "old_stance_foot_lift_rate": float(hs.old_stance_foot_vy),
+    }}
+
+
+def cycle_gait(walker: PassiveWalker, lc: LimitCycle, sim: SimResult | None = None) -> Gait:
+    """A passive cycle as the :class:`~gaitopt.core.gait.Gait` the closed loop walks with
+    the zero-torque law (and the step map analyses): θ, θ̇, θ̈ of one walked step (every
+    0.5 ms; an event's instant twice), zero torques, the energies, the swing foot and the
+    heel strike, with the robot's record, the slope and the stairs."""
+    model = walker.model
+    n = model.n
+    sim = walker.walk(lc) if sim is None else sim
+    t, th, dth = sim.t, sim.q, sim.dq
+    phase = phase_of_samples(sim)
+    zero = np.zeros(n)
+    ddth = np.array([np.array(walker.phases[p].forward_dynamics(a, b, zero)).ravel()
+                     for p, a, b in zip(phase, th, dth)])
     K = np.array(model.kinetic_energy(th.T, dth.T)).ravel()
     P = np.array(model.potential_energy(th.T)).ravel()
-    foot = np.array(model.swing_foot(th.T)).T
-    q, dq = th[-1], dth[-1]
-    dq_plus, F, v_old = (np.array(v).ravel() for v in phases[-1].impact(q, dq))
-    q_next, dq_next = (np.array(v).ravel() for v in model.relabel(q, dq_plus))
-    hs = HeelStrike(t=float(t[-1]), q=q, dq_minus=dq, dq_plus=dq_plus, q_next=q_next,
-                    dq_next=dq_next, impulse=F, old_stance_foot_vy=float(v_old[1]),
-                    physical=bool(F[1] > 0 and v_old[1] >= 0), reason="")
+    hs = sim.heel_strikes[0]
+    q, dq = hs.x_minus[:n], hs.x_minus[n:]
+    dq_plus = np.array(walker.phases[-1].impact(q, dq)[0]).ravel()
     return Gait(t=t, q=th, dq=dth, ddq=ddth, tau=np.zeros_like(th), K=K, P=P, V=K + P,
-                foot=foot, heel_strike=hs, source="passive_cycle",
-                reason="a passive limit cycle (zero torque)",
+                foot=np.array(model.swing_foot(th.T)).T,
+                heel_strike=HeelStrike(t=float(hs.t), q=q, dq_minus=dq, dq_plus=dq_plus,
+                                       q_next=hs.x_plus[:n], dq_next=hs.x_plus[n:],
+                                       impulse=np.asarray(hs.impulse, float),
+                                       old_stance_foot_vy=float(hs.old_stance_foot_vy),
+                                       physical=True, reason=""),
+                source="passive_cycle", reason="a passive limit cycle (zero torque)",
                 residual_max=lc.residual,
                 info={"robot_record": model.spec.as_dict(), "slope": model.slope,
                       "step_height": lc.step_height})
-
-
-def sample_flow(f: ca.Function, size: int, samples: int, tol: float = 1e-12):
-    """``(x0, T) -> X`` (samples+1, size): the flow of ẋ = f(x) at samples+1 equally spaced
-    times over [0, T], by one CVODES run with an output grid."""
-    x, T = ca.SX.sym("x", size), ca.SX.sym("T")
-    grid = list(np.linspace(0.0, 1.0, samples + 1)[1:])
-    F = ca.integrator("sampled_flow", "cvodes", {"x": x, "p": T, "ode": T * f(x)}, 0.0, grid,
-                      {"abstol": tol, "reltol": tol, "max_num_steps": 100000})
-
-    def run(x0, T_end) -> np.ndarray:
-        xf = np.array(F(x0=np.asarray(x0, float), p=float(T_end))["xf"])
-        return np.vstack([np.asarray(x0, float), xf.T])
-    return run
-
-
-def newton_fixed_point(residual, z0: np.ndarray, n_times: int, max_iter: int = 40,
-                       tol: float = 1e-12) -> tuple[np.ndarray, float, int]:
-    """Damped Newton (never accepting a worse residual) on ``residual(z) -> (r, ∂r/∂z)``
-    for z = (state, event times); the last ``n_times`` entries must stay positive.
-    Returns z, |r| and the iterations; raises SolverError when it stalls."""
-    z = np.asarray(z0, float).copy()
-    res_norm = np.inf
-    for it in range(1, max_iter + 1):
-        r, J = (np.array(v) for v in residual(z))
-        r = r.ravel()
-        res_norm = float(np.linalg.norm(r))
-        if res_norm < tol:
-            return z, res_norm, it
-        dz = np.linalg.lstsq(J, -r, rcond=None)[0]
-        if np.linalg.norm(dz) < 1e-13 * (1 + np.linalg.norm(z)) and res_norm < 1e-9:
-            return z, res_norm, it              # at the integrator's noise floor
-        step = 1.0
-        while step > 1e-4:                      # damped: never accept a worse residual
-            cand = z + step * dz
-            if np.all(cand[len(cand) - n_times:] > 0):
-                rc = np.array(residual(cand)[0]).ravel()
-                if np.all(np.isfinite(rc)) and np.linalg.norm(rc) < res_norm:
-                    break
-            step /= 2
-        z = cand
-    res_norm = float(np.linalg.norm(np.array(residual(z)[0]).ravel()))
-    if res_norm > 1e-8:
-        raise SolverError(f"no limit cycle near the guess: Newton stalled at residual "
-                          f"{res_norm:.3g} after {max_iter} steps")
-    return z, res_norm, max_iter

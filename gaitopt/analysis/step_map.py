@@ -1,39 +1,48 @@
-"""The step-to-step (Poincaré) map of a closed loop and its Jacobian by sensitivities.
+"""The step-to-step (Poincaré) map of a closed loop and its Jacobian by sensitivities: one
+map for every robot and law, controlled walking (``stability``) and passive walking with
+zero torque (``limit-cycle``, :mod:`gaitopt.analysis.passive`) alike.
 
 Section: just after impact and relabelling (eqs. 2.46-2.47).  There the reference clock
 restarts (t_ref = 0) and the sliding-mode integral is reset to zero, so neither is a
-state of the section: the map acts on x⁺ = (q, dq) in relative angles, R¹⁰ →  R¹⁰,
+state of the section: the map acts on x⁺ = (q, dq), R²ⁿ → R²ⁿ (n the robot's coordinates),
 
     P(x⁺_k) = Δ(φ(t_hs, x⁺_k)) = x⁺_{k+1},
 
 φ the sampled closed loop (torque held over each control period, the plant by the same
-fixed-step RK4 as :class:`~gaitopt.control.closed_loop.ClosedLoop`), t_hs the first
-physical heel strike (the same fall and contact checks as ``simulate``), Δ impact +
-relabel.  Every post-impact state has its swing foot on the ground, so P maps into the
-9-dimensional manifold {y_swing(q) = 0}: DP has one structural zero multiplier (its left
-eigenvector is the manifold's normal), removed by restricting DP to the tangent space.
+fixed-step RK4 as :class:`~gaitopt.control.closed_loop.ClosedLoop`) through the phases of
+the step (:mod:`gaitopt.model.phases`: a knee-locked walker's knee strike, then its heel
+strike), t_hs the first physical heel strike (the same fall and contact checks as
+``simulate``), Δ impact + relabel.  Every post-impact state has its swing foot on the
+ground (and rigid legs their knees straight and still), so P maps into a manifold of
+lower dimension: DP's structural zero multipliers (left eigenvectors the manifold's
+normals, :meth:`StepMap.section_normals`) are removed by restricting DP to its tangent
+space.  On stairs every step starts in the middle of its tread (the stance foot's place
+on the tread is not a state of the section).
 
 The Jacobian is assembled from sensitivities, not differences:
 
 * the flow: ∂(x, z)_{k+1}/∂(x, z)_k of every control period, chained inside the chunked
   generated C (``mapaccum`` of the period with its Jacobian, 64 periods a call);
-* the touchdown inside its period, located by false position and then polished by Newton
-  on the guard y_swing(x(dt)) = 0 to machine precision; the event-time correction
-  dx⁻/dx = A − v (∇g·A)/(∇g·v), A = ∂x(dt*)/∂x, v = ∂x(dt*)/∂dt, g = y_swing;
-* the reset: ∂Δ/∂x⁻ of the impact and relabelling.
+* each event inside its period (a phase's guard, the touchdown), located by false
+  position and then polished by Newton on the guard g(x(dt)) = 0 to machine precision;
+  the event-time correction dx⁻/dx = A − v (∇g·A)/(∇g·v), A = ∂x(dt*)/∂x,
+  v = ∂x(dt*)/∂dt;
+* the resets: ∂Δ/∂x⁻ of the knee strike, and of the impact and relabelling.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from gaitopt.control.events import (classify_contact, contact_loss, fall_reason,
-                                    first_stop, guard_masks, locate_guard, locate_touchdown)
+                                    first_stop, ground_gap, guard_masks, locate_guard,
+                                    locate_touchdown)
 from gaitopt.control.period import EVENT_NAMES
 from gaitopt.core import codegen
-from gaitopt.core.errors import SolverError, SpecError
+from gaitopt.core.errors import SolverError
 
 _FOOT_Y, _GUARD = EVENT_NAMES.index("foot_y"), EVENT_NAMES.index("phase_guard")
 
@@ -109,12 +118,11 @@ class StepMap:
     slower to evaluate)."""
 
     def __init__(self, closed_loop, chunk: int = 64, compile: bool = True):
-        if getattr(closed_loop, "stairs", None) is not None:
-            raise SpecError("the step map of a stairs gait needs the treads' position "
-                            "relative to the landing point as a state, which it does not "
-                            "have yet: analyse the gait on level ground or a slope",
-                            key="terrain.step_height")
         self.cl = cl = closed_loop
+        # stairs: every step starts in the middle of its tread (the stance foot's place on
+        # the tread is not a state of the section)
+        self.ground = (None if cl.stairs is None
+                       else functools.partial(cl.stairs.ground, 0.0))
         self.n = n = cl.model.n               # coordinates: x has 2n rows, z n
         self.K = chunk
         fns = []
@@ -170,11 +178,11 @@ class StepMap:
             X, Z, TR, EV, PHI = self._advance(x, z, t_ref, Phi, phase)
             K = len(TR)
             g_before = guard if cl.phases[phase].guard is not None else None
-            k, starts, late, fall = first_stop(t_ref, X, TR, EV, T_ref, s,
-                                               through=cl.through(gap), guard_before=g_before)
+            k, starts, late, fall = first_stop(t_ref, X, TR, EV, T_ref, s, self.ground,
+                                               cl.through(gap), g_before)
             if k:
                 lifted = lifted or bool((EV[:k, _FOOT_Y] > 0).any())
-                gap, guard = float(EV[k - 1, _FOOT_Y]), float(EV[k - 1, _GUARD])
+                gap, guard = ground_gap(EV[k - 1], self.ground), float(EV[k - 1, _GUARD])
                 x, z = X[k - 1], Z[k - 1]
                 if jacobian:
                     Phi = PHI[:, 2 * n * (k - 1):2 * n * k]
@@ -248,10 +256,12 @@ class StepMap:
         cl = self.cl
         Tf, gains = cl.spec.control_period, cl.gains
         period = cl.period_call(0, phase)
-        dt = locate_touchdown(period, x, z, t_ref, Tf, gains)
+        dt = locate_touchdown(period, x, z, t_ref, Tf, gains, self.ground)
+        tread = 0.0 if self.ground is None else float(self.ground(
+            float(period(x, z, t_ref, dt, gains)[5][0])))     # the tread's height there
         for _ in range(8):                       # Newton on the guard, to machine precision
             x_m, J, dxdt, dydt = self._sens[phase](x, z, t_ref, dt, gains)
-            y = float(np.array(cl.model.swing_foot(x_m[:self.n]))[1, 0])
+            y = float(np.array(cl.model.swing_foot(x_m[:self.n]))[1, 0]) - tread
             if abs(y) < 1e-15 or dydt[0] == 0:
                 break
             dt = min(max(dt - y / dydt[0], 0.0), Tf)
@@ -261,7 +271,8 @@ class StepMap:
             raise SolverError(fall_reason(x_m, ev, t0, dt, cl.settings))
         foot_x, foot_vy, F, v_old, x_p, _ = cl.touchdown(x_m, min(t_ref + dt, cl.gait.step_period))
         c = classify_contact(t0 + dt, x_m, lifted, cl.gait.step_length, cl.settings,
-                             float(foot_x[0]), float(foot_vy[0]), F, float(v_old[0]))
+                             float(foot_x[0]), float(foot_vy[0]), F, float(v_old[0]),
+                             gap=0.0 if self.ground is None else ground_gap(ev, self.ground))
         if not c.heel_strike:
             raise SolverError(f"scuff at t = {c.t:.3f} s, x = {c.foot_x:.3f} m: {c.why}")
         x_plus, D_reset, grad_y = self._reset(x_m)
@@ -272,6 +283,6 @@ class StepMap:
             g = grad_y.ravel()
             A = A - np.outer(dxdt, g @ A) / float(g @ dxdt)              # event-time correction
             jac = D_reset.reshape(2 * n, 2 * n, order="F") @ A
-        y = float(np.array(cl.model.swing_foot(x_m[:self.n]))[1, 0])
+        y = float(np.array(cl.model.swing_foot(x_m[:self.n]))[1, 0]) - tread
         return Step(x_plus=x_plus, x_minus=x_m, period=t0 + dt, length=float(foot_x[0]),
                     jacobian=jac, guard_residual=abs(y))

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from gaitopt.app import io
 from gaitopt.app.examples import resolve
-from gaitopt.app.text import fixed, warn_reference_contact
+from gaitopt.app.text import fixed, warn_reference_contact, warn_reference_summary
 from gaitopt.core.errors import SpecError
 from gaitopt.core.tables import check_large
 from gaitopt.model.params import BipedParams
@@ -250,7 +250,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         sim, s = run_simulation(spec, gait, unc, tmp, steps, settings, gif=args.gif,
                                 before_walk=lambda: warn_reference_contact(gait, settings))
     progress.done()
-    _warn_reference(s)
+    warn_reference_summary(s)
     print(f"{spec.name} under uncertainty {unc.name}: {s['steps_completed']} steps"
           + (f", FELL in step {s['fell_in_step']}: {s['fall_reason']}" if s["fell"] else ""))
     mte = s["mean_tracking_error"]
@@ -264,20 +264,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from gaitopt.app.results import stance_line
     print("  " + stance_line(s))
     return 0
-
-
-def _warn_reference(summary: dict) -> None:
-    c = summary.get("reference_ground_contact")
-    if c and summary.get("swing_foot") == "passes_through":
-        print(f"gaitopt: note: the swing foot passes through the ground mid-step (lowest "
-              f"{c['height'] * 1e3:+.2f} mm at t = {c['t']:.3f} s), the convention for legs "
-              "without knees; a heel strike is its coming down onto the ground ahead.",
-              file=sys.stderr)
-    elif c:
-        print(f"gaitopt: warning: the reference's swing foot reaches the ground mid-step "
-              f"(height {c['height'] * 1e3:+.2f} mm at t = {c['t']:.3f} s); a walker that "
-              "tracks it scuffs. Use a reference with clearance (problems/walk-control.toml).",
-              file=sys.stderr)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -299,7 +285,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         s = run_compare(specs, gait, cases, tmp, steps, settings, progress)
     warn_reference_contact(gait, settings)          # after: every controller was checked
     progress.done()
-    _warn_reference(s)
+    warn_reference_summary(s)
     print(f"{'controller':<12} {'case':<6} {'steps':>5} {'mean e [rad]':>13} {'thesis':>8}  fall")
     for r in s["rows"]:
         mte = r["mean_tracking_error"]

@@ -3,13 +3,14 @@
 summary.json, cycle.npz and figures."""
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from gaitopt.analysis.passive import LimitCycle, PassiveStepMap
+from gaitopt.analysis.passive import LimitCycle, PassiveWalker
 from gaitopt.app import io, plots
 from gaitopt.core.errors import SolverError, SpecError
 from gaitopt.core.tables import Table, apply_overrides, blame_overrides, read_toml
@@ -50,8 +51,8 @@ def robot_problem(path: Path, overrides, kind: str, command: str, section: str
     return top, p, load_chain(robot_file)
 
 
-#: The longest step a guess may ask for, in the model's time unit: the step map looks for
-#: the heel strike within 20 (PassiveStepMap.step's T_max).
+#: The longest step a guess may ask for, in the model's time unit (the passive walker
+#: looks for the heel strike that long: PassiveWalker's 2 x PERIOD_HALF).
 PERIOD_MAX = 20.0
 
 #: The command for each problem kind (kinds checked first, so that a file of another kind
@@ -126,13 +127,11 @@ def load_passive_problem(path, overrides=()) -> PassiveProblem:
             raise exc from None
 
 
-def step_map(robot: ChainSpec, slope: float, step_height: float):
-    """The passive step map of a robot: two phases with knee locks, one without."""
-    model = ChainModel(robot, slope)
-    if robot.knee_lock:
-        from gaitopt.analysis.kneed_passive import KneedStepMap
-        return KneedStepMap(model, step_height=step_height)
-    return PassiveStepMap(model, step_height=step_height)
+@functools.lru_cache(maxsize=8)
+def step_map(robot: ChainSpec, slope: float, step_height: float) -> PassiveWalker:
+    """The passive walker of a robot on its terrain (the one loop's step map, zero
+    torque; two phases with knee locks, one without)."""
+    return PassiveWalker(ChainModel(robot, slope), step_height=step_height)
 
 
 def passive_reference_gait(path, progress=None):
@@ -148,8 +147,7 @@ def passive_reference_gait(path, progress=None):
     if progress:
         progress(f"finding the limit cycle of {prob.name}")
     P = step_map(robot, prob.slope, prob.step_height)
-    lc = P.limit_cycle(np.array(prob.guess), prob.period)
-    gait = cycle_gait(P, lc)
+    gait = cycle_gait(P, P.limit_cycle(np.array(prob.guess)))
     return replace(gait, info={**gait.info, "file": str(path), "problem": prob.name,
                                "foot_mass": robot.foot_mass})
 
@@ -192,19 +190,21 @@ def stick_figure(model: ChainModel, th, title: str, frames: int = 10,
     return fig
 
 
-def _cycle(prob: PassiveProblem, guess, period) -> tuple[LimitCycle, dict]:
+def _cycle(prob: PassiveProblem, guess) -> tuple[LimitCycle, dict, tuple]:
     """The cycle from a guess; with ``foot_mass_limit`` = (β1, β2), the cycles of the robot
     with foot masses β1, β2 (well conditioned) extrapolated linearly to β → 0 (Richardson:
-    the error is O(β²))."""
+    the error is O(β²)).  Also (walker, cycle) to sample: the cycle's own, or β1's."""
     if not prob.foot_mass_limit:
         P = step_map(prob.robot, prob.slope, prob.step_height)
-        return P.limit_cycle(np.array(guess), period), {}
+        lc = P.limit_cycle(np.array(guess))
+        return lc, {}, (P, lc)
     from dataclasses import replace
-    cycles = []
+    cycles, walkers = [], []
     for beta in prob.foot_mass_limit:
-        P = step_map(replace(prob.robot, foot_mass=beta), prob.slope, prob.step_height)
-        cycles.append(P.limit_cycle(np.array(guess), period))
-        guess, period = cycles[-1].fixed_point, cycles[-1].step_period
+        walkers.append(step_map(replace(prob.robot, foot_mass=beta), prob.slope,
+                                prob.step_height))
+        cycles.append(walkers[-1].limit_cycle(np.array(guess)))
+        guess = cycles[-1].fixed_point
     (b1, b2), (c1, c2) = prob.foot_mass_limit, cycles
     w1, w2 = b2 / (b2 - b1), -b1 / (b2 - b1)          # value at β = 0 of the line through both
     ex = lambda a, b: w1 * a + w2 * b
@@ -218,36 +218,36 @@ def _cycle(prob: PassiveProblem, guess, period) -> tuple[LimitCycle, dict]:
                     + c2.newton_iterations, slope=prob.slope, step_height=prob.step_height)
     return lc, {"foot_mass_limit": {"method": "Richardson extrapolation to foot mass 0 from "
                                               "two cycles", "foot_masses": list(prob.foot_mass_limit),
-                                    "cycles": [c1.as_dict(), c2.as_dict()]}}
+                                    "cycles": [c1.as_dict(), c2.as_dict()],
+                                    "sampled_foot_mass": b1}}, (walkers[0], c1)
 
 
 def run_limit_cycle(prob: PassiveProblem, out: Path) -> dict:
-    P = step_map(prob.robot, prob.slope, prob.step_height)
+    from gaitopt.analysis.passive import cycle_gait
+    from gaitopt.core.gait_file import gait_arrays
+    lc, extra, (P, sampled) = _cycle(prob, prob.guess)
     model = P.model
-    lc, extra = _cycle(prob, prob.guess, prob.period)
-    # |P(x*) - x*| by the event-located step (for an extrapolated limit: of each cycle)
+    # |P(x*) - x*| by a step of the map (for an extrapolated limit: of each cycle)
     if extra:
         check = max(c["residual"] for c in extra["foot_mass_limit"]["cycles"])
     else:
         check = float(np.abs(P.step(lc.fixed_point)[0] - lc.fixed_point).max())
     others = []
-    for name, guess, period in prob.others:
+    for name, guess, _ in prob.others:
         try:
-            o, _ = _cycle(prob, guess, period)
+            o, _, _ = _cycle(prob, guess)
             if np.abs(o.fixed_point - lc.fixed_point).max() < 1e-6:
                 others.append({"name": name, "status": "the same cycle as the top level"})
             else:
                 others.append({"name": name, **o.as_dict()})
         except SolverError as exc:
             others.append({"name": name, "status": "not found", "reason": str(exc)})
-    t, th, dth, *phase = P.trajectory(lc)
+    sim = P.walk(sampled)
+    t, th, dth, *phase = P.trajectory(sampled, sim)
     io.write_npz(out / "cycle.npz", t=t, theta=th, dtheta=dth,
                  **({"knee_locked": phase[0]} if phase else {}))
-    if not extra:
-        # the cycle as the reference the closed loop walks with the zero-torque law
-        from gaitopt.analysis.passive import cycle_gait
-        from gaitopt.core.gait_file import gait_arrays
-        io.write_npz(out / "gait.npz", **gait_arrays(cycle_gait(P, lc)))
+    # the cycle as the reference the closed loop walks with the zero-torque law
+    io.write_npz(out / "gait.npz", **gait_arrays(cycle_gait(P, sampled, sim)))
     title = (f"{prob.name}: T = {lc.step_period:.5f} {prob.time_unit}, slope {prob.slope:g} rad"
              + (f", stairs {prob.step_height:+g} m" if prob.step_height else ""))
     io.save_figure(_phase_figure(t, th, dth, f"Limit cycle\n{title}", _link_labels(prob.robot),
@@ -260,7 +260,8 @@ def run_limit_cycle(prob: PassiveProblem, out: Path) -> dict:
                    out / "multipliers.png")
     summary = {**lc.as_dict(), "fixed_point_check": check,
                "other_cycles": others, "time_unit": prob.time_unit,
-               "multipliers_method": "CVODES sensitivities through the step and the impact"
+               "multipliers_method": "sensitivities through the closed loop's step map "
+                                     "(zero torque; RK4, h = 0.5 ms) and the impact"
                                      + ("s (knee strike, heel strike), event times"
                                         if prob.robot.knee_lock else ", event time")
                                      + " eliminated",

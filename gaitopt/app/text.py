@@ -40,3 +40,19 @@ def warn_reference_contact(gait, settings) -> None:
           "unilateral stance foot lifts or slips. Walk it with --pinned-stance (the "
           "thesis's assumption: the foot never leaves nor slides), or use a reference whose "
           "ground reaction stays in the cone (problems/walk-control.toml).", file=sys.stderr)
+
+
+def warn_reference_summary(summary: dict) -> None:
+    """Say (on stderr) where a run's reference met the ground mid-step: a warning (a walker
+    that tracks it scuffs), or a note when the swing foot may pass through (no knees)."""
+    c = summary.get("reference_ground_contact")
+    if c and summary.get("swing_foot") == "passes_through":
+        print(f"gaitopt: note: the swing foot passes through the ground mid-step (lowest "
+              f"{c['height'] * 1e3:+.2f} mm at t = {c['t']:.3f} s), the convention for legs "
+              "without knees; a heel strike is its coming down onto the ground ahead.",
+              file=sys.stderr)
+    elif c:
+        print(f"gaitopt: warning: the reference's swing foot reaches the ground mid-step "
+              f"(height {c['height'] * 1e3:+.2f} mm at t = {c['t']:.3f} s); a walker that "
+              "tracks it scuffs. Use a reference with clearance (problems/walk-control.toml).",
+              file=sys.stderr)

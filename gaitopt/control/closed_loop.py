@@ -114,23 +114,24 @@ class ClosedLoop:
 
     def run(self, steps: int | None = None, gains: np.ndarray | None = None,
             chunked: bool = True, *, estimate: np.ndarray | None = None,
-            noise: np.ndarray | None = None, push: Push | None = None) -> SimResult:
-        """Walk ``steps`` steps (default from the settings); never raises for a fall.
+            noise: np.ndarray | None = None, push: Push | None = None,
+            start: np.ndarray | None = None) -> SimResult:
+        """Walk ``steps`` steps (default from the settings) from ``start`` (a post-impact
+        state; default the reference's first sample); never raises for a fall.
         ``gains`` (λ, α, η_0..η_4) replace the controller's for this run; ``chunked =
         False`` calls the generated C once per control period (the same arithmetic).
 
-        A study loop (``study=True``) also takes ``estimate`` (the estimated robot's
-        link parameters, ``parameter_vector()``, default the controller's own), ``noise`` (one row of 2n per
-        control period, added to what the controller measures; rows past the end count as
-        zero) and ``push``."""
+        A study loop (``study=True``) also takes ``estimate`` (the estimated robot's link
+        parameters, ``parameter_vector()``, default the controller's own), ``noise`` (a row
+        of 2n per control period added to what the controller measures; zero past the
+        end) and ``push``."""
         steps = self.settings.steps if steps is None else steps
         gains = self.gains if gains is None else np.asarray(gains, float)
         self._set_study_inputs(steps, estimate, noise, push)
         q0, dq0, _ = self.gait.sample(0.0)
-        w = Walk(x=np.r_[q0, dq0], z=np.zeros(self.n), forces=StanceContactLog(self.settings),
-                 push=push)
-        wall0 = time.perf_counter()
-        reason = ""
+        x0 = np.r_[q0, dq0] if start is None else np.asarray(start, float).copy()
+        w = Walk(x=x0, z=np.zeros(self.n), forces=StanceContactLog(self.settings), push=push)
+        wall0, reason = time.perf_counter(), ""
         while len(w.strikes) < steps and not reason:
             reason = self._walk_periods(w, gains, chunked)
         wall = time.perf_counter() - wall0
@@ -266,9 +267,8 @@ class ClosedLoop:
         return (lambda *a: call(*a, *extra)) if extra else call
 
     def touchdown(self, x_minus: np.ndarray, t_ref: float) -> list[np.ndarray]:
-        """The true model's touchdown at the pre-impact state ``x_minus``: (foot_x,
-        foot_vy, impulse, old_foot_vy, x_plus, q_d), see
-        :func:`~gaitopt.control.period.build_touchdown`."""
+        """The true model's touchdown at ``x_minus`` (:func:`~gaitopt.control.period
+        .build_touchdown`): (foot_x, foot_vy, impulse, old_foot_vy, x_plus, q_d)."""
         return self._touch(x_minus, t_ref)
 
     def _set_study_inputs(self, steps: int, estimate, noise, push) -> None:

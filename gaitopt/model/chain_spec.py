@@ -40,7 +40,7 @@ class ChainSpec:
         knee_lock: McGeer's knee locks (legs of two links): the stance knee is held
             straight, the swing knee swings free until it straightens (the knee strike, a
             plastic impact) and is then held until the heel strike
-            (:mod:`gaitopt.model.knee_lock`).
+            (:mod:`gaitopt.model.phases`).
     """
 
     name: str

@@ -19,9 +19,9 @@ A's null space the phase's dynamics are the Lagrangian restricted to x = T z,
 the locks' torques λ = (A Aᵀ)⁻¹ A (D ẍ + h + G − τ) (> 0: the stop pushes against
 hyperextension; < 0: the knee would buckle unless latched), the knee strike conserves
 the momenta of the locked phase's coordinates, ẋ⁺ = T (Tᵀ D T)⁻¹ Tᵀ D ẋ⁻, and the heel
-strike of rigid legs is the chain's impact KKT system restricted to x = T z.  (The
-reduced-coordinate model of :mod:`gaitopt.model.knee_lock` is the same mechanics by other
-maps; the tests compare the two.)
+strike of rigid legs is the chain's impact KKT system restricted to x = T z.  (The tests
+check them by physics written out apart: energy in each phase, the momenta an impact
+conserves, the ground's impulse.)
 """
 from __future__ import annotations
 
@@ -76,6 +76,18 @@ def step_phases(robot) -> tuple[Phase, ...]:
                   guard=guard, reset=_knee_strike(robot, both)),
             Phase("knee locked", both, *_locked_dynamics(robot, both, "locked"),
                   impact=_rigid_impact(robot, both)))
+
+
+def rigid_leg_map(robot) -> np.ndarray:
+    """T (n x n-2) with θ = T z for rigid legs, z = (stance leg, [torso,] swing leg): each
+    leg's two links at one angle."""
+    n = robot.n
+    T = np.zeros((n, n - 2))
+    T[0, 0] = T[1, 0] = 1.0
+    for i in range(2, n - 2):
+        T[i, i - 1] = 1.0                         # the torso
+    T[n - 2, n - 3] = T[n - 1, n - 3] = 1.0
+    return T
 
 
 def _basis(A: np.ndarray) -> ca.DM:

@@ -49,8 +49,9 @@ def passive_stage(ctx: ReproduceContext) -> None:
                                        for m in o["multipliers"][:2]),
                              f"{o['spectral_radius']:.4f}", "yes" if o["stable"] else "no"])
     ctx.summary["passive"] = result
-    rep.para("The fixed points of the step map (post-impact state, Newton with CVODES "
-             "sensitivities) and their Floquet multipliers, from the general planar chain "
+    rep.para("The fixed points of the closed loop's step map with zero torque (post-impact "
+             "state, Newton with the loop's sensitivities) and their Floquet multipliers, "
+             "from the general planar chain "
              "model (robots from `problems/robots/`; the five-link thesis robot is one "
              "instance of it, equal to the built-in model to 1e-12).")
     rep.table(["walker", "slope [rad]", "step period", "step length", "multipliers",
@@ -86,7 +87,7 @@ def _compass_paragraph(rep, ctx: ReproduceContext) -> None:
     prob = load_passive_problem(ctx.problems / "compass-gait.toml")
     P = step_map(replace(prob.robot, g=9.8), prob.slope, 0.0)
     try:
-        lc = P.limit_cycle(np.array(prob.guess), prob.period)
+        lc = P.limit_cycle(np.array(prob.guess))
     except SolverError as exc:
         rep.para(f"The compass gait at g = 9.8: no cycle ({exc}).")
         return
@@ -201,7 +202,7 @@ def _chain_gaits(ctx: ReproduceContext) -> None:
     """Powered gaits of other robots (gaitopt chain-gait), the compass gait's NLP against its
     passive cycle, and computed-torque walking of a fully actuated kneed walker."""
     from dataclasses import replace
-    from gaitopt.analysis.passive import PassiveStepMap
+    from gaitopt.analysis.passive import PassiveWalker
     from gaitopt.app.chain_gait import load_chain_gait_problem, run_chain_gait
     from gaitopt.control.closed_loop import ClosedLoop
     from gaitopt.control.settings import SimulationSettings
@@ -228,7 +229,7 @@ def _chain_gaits(ctx: ReproduceContext) -> None:
                      ", ".join(f"{u:.2f}" for u in s["peak_torque"])])
     robots = ctx.problems / "robots"
     cg = ChainModel(load_chain(robots / "compass-gait.toml"), 0.05235987755982989)
-    lc = PassiveStepMap(cg).limit_cycle(np.array([-0.27, -0.27, 1.09, -0.38]), 0.73)
+    lc = PassiveWalker(cg).limit_cycle(np.array([-0.27, -0.27, 1.09, -0.38]))
     g80 = solve_chain_gait(cg, ChainGaitSpec(intervals=80, step_length=lc.step_length,
                                              ground=False, period_min=0.5, period_max=1.0,
                                              scheme="trapezoidal"))
