@@ -38,7 +38,7 @@ CHAIN = [
     ("nlp.actuated=[false, false]", "nlp.actuated"), ("nlp.actuated=[true]", "nlp.actuated"),
     ("nlp.continuation=abc", "nlp.continuation"), ("nlp.continuation=[0.5]", "nlp.continuation"),
     ("nlp.ground=\"false\"", "nlp.ground"), ("nlp.intervals=2", "nlp.intervals"),
-    ("nlp.step_length=-1", "nlp.step_length"), ("nlp.speed=0.5", "nlp.step_length"),
+    ("nlp.step_length=-1", "nlp.step_length"), ("nlp.speed=0.01", "nlp.speed"),
     ("nlp.period_min=0", "nlp.period_min"), ("nlp.period_max=0.1", "nlp.period_max"),
     ("nlp.clearance=-1", "nlp.clearance"), ("nlp.torque_max=0", "nlp.torque_max"),
     ("terrain.slope=0.4", "terrain.slope"), ("terrain.step_height=0.5", "terrain.step_height"),

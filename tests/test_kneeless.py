@@ -120,3 +120,21 @@ def test_the_compass_gait_with_a_hip_motor_walks_its_hzd_gait():
     assert res.stable and res.spectral_radius > 0.1     # the unactuated ankle's dynamics
     if not res.fd_check_resolved:
         assert res.extra["fd_recheck_relative_error"] < 1e-4
+
+
+@pytest.mark.slow          # ~45 s: the kneed walker's HZD NLP (problems/kneed-walker-hzd.toml)
+def test_the_kneed_walker_with_hip_and_knee_motors_walks_its_hzd_gait(tmp_path):
+    """No ankle torque, hip and knee motors: the HZD gait of kneed-walker-hzd.toml (0.4 m
+    at 0.6 m/s) walks 20 steps under hzd_io, and the loop settles on a stable cycle."""
+    import json
+    from gaitopt.app.cli import main
+    problem = ROOT / "problems/kneed-walker-hzd.toml"
+    assert main(["optimize", str(problem), "--out", str(tmp_path / "H"), "-q"]) == 0
+    assert main(["simulate", "hzd-io", "--gait", str(tmp_path / "H"), "--steps", "20",
+                 "--out", str(tmp_path / "S"), "-q"]) == 0
+    s = json.loads((tmp_path / "S" / "summary.json").read_text())
+    assert not s["fell"] and s["steps_completed"] == 20
+    assert main(["stability", "hzd-io", "--gait", str(tmp_path / "H"), "--out",
+                 str(tmp_path / "F"), "-q"]) == 0
+    f = json.loads((tmp_path / "F" / "summary.json").read_text())
+    assert f["stable"] and f["fixed_point_residual"] < 1e-10

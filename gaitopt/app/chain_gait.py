@@ -51,9 +51,9 @@ def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
         n = top.sub("nlp", ("intervals", "step_length", "speed", "period_min", "period_max",
                             "clearance", "ground", "actuated", "torque_max", "continuation",
                             "scheme", "hzd", "bezier_degree"))
-        if n.has("step_length") == n.has("speed"):
-            raise SpecError("give exactly one of step_length [m] and speed [m/s]",
-                            key="nlp.step_length")
+        if not (n.has("step_length") or n.has("speed")):
+            raise SpecError("give step_length [m], speed [m/s] or both (both: the period is "
+                            "step_length / speed)", key="nlp.step_length")
         actuated = tuple(n.data.get("actuated", ()))
         if actuated and (len(actuated) != robot.n
                          or not all(isinstance(a, bool) for a in actuated)):
@@ -81,6 +81,11 @@ def load_chain_gait_problem(path, overrides=()) -> ChainGaitProblem:
         motors(spec, robot.actuated, robot.n)            # an HZD gait's, before any work
         if not spec.period_max > spec.period_min:
             raise SpecError("must be > period_min", key="nlp.period_max")
+        if spec.step_length is not None and spec.speed is not None and not (
+                spec.period_min <= spec.step_length / spec.speed <= spec.period_max):
+            raise SpecError(f"step_length / speed = {spec.step_length / spec.speed:.3g} s is "
+                            f"not in [period_min, period_max] = [{spec.period_min:g}, "
+                            f"{spec.period_max:g}] s", key="nlp.speed")
         cont = n.numbers("continuation", (), minimum=-0.3, longest=20) \
             if n.data.get("continuation", []) != [] else ()     # [] or absent: none
         if any(abs(v) > 0.3 for v in cont):
