@@ -1,7 +1,8 @@
 """Questions asked of a gait and its closed loop: will it walk, and how robustly?
 
-The home of orbital stability (the step-to-step map, its fixed point and Floquet
-multipliers) and of robustness studies (Monte Carlo over parameter distributions and
+The home of orbital stability (the one step-to-step map of every closed loop, its fixed
+point and Floquet multipliers), of passive walking (limit cycles: that map's fixed points
+under zero torque) and of robustness studies (Monte Carlo over parameter distributions and
 pushes).  Both take the Functions of ``control`` and ``model``; neither writes files.
 
 May import: ``gaitopt.core``, ``gaitopt.model``, ``gaitopt.design``, ``gaitopt.nlp``,

@@ -4,7 +4,9 @@ Lives here: :class:`~.params.BipedParams` (Table 5.1 presets, scaling by e_m, e_
 e_d), the geometry and energies of the five links (:mod:`.kinematics`, eqs. 2.1-2.13),
 :class:`~.biped.BipedModel` whose every quantity is a named ``casadi.Function`` derived
 by AD (eqs. 2.14-2.29), and the 7-DOF flight model, plastic impact and relabelling
-(:mod:`.impact`, eqs. 2.30-2.47).
+(:mod:`.impact`, eqs. 2.30-2.47); any planar chain from a model file (:mod:`.chain_spec`,
+:mod:`.chain`), the phases of a step (:mod:`.phases`: McGeer's knee locks) and the one
+robot interface (:mod:`.robot`).
 
 May import: ``gaitopt.core``.
 """
