@@ -73,8 +73,7 @@ class ClosedLoop:
         self.settings = s = settings or SimulationSettings()
         u = self.uncertainty
         self.n = n = true_model.n
-        # the controller's model: given (a robot that differs from the true one in any
-        # part), else the true robot with the uncertainty's errors (thesis §4.3)
+        # the controller's model: given, else the true robot with the uncertainty's errors
         self.estimated = (estimated if estimated is not None
                           else true_model.scaled(u.e_m, u.e_I, u.e_l, u.e_d))
         self.rows = out_rows(n)
@@ -374,8 +373,8 @@ class ClosedLoop:
         return replace(c, x_plus=x_plus), ""
 
     def _result(self, w: Walk, reason: str, wall: float) -> SimResult:
-        s, n, strikes, forces = self.settings, self.n, w.strikes, w.forces
-        stance_x = np.array(w.stance_x)
+        s, n, strikes, forces, stance_x = (self.settings, self.n, w.strikes, w.forces,
+                                           np.array(w.stance_x))
         t, X, tau, q_d, err, t_ref = w.trace.arrays(n)
         res = SimResult(
             t=t, q=X[:, :n], dq=X[:, n:], tau=tau, q_d=q_d, error=err, t_ref=t_ref,
@@ -387,8 +386,8 @@ class ClosedLoop:
             contact=w.contact, stairs=self.stairs, stance_positions=stance_x,
             phase_events=tuple(w.phase_events))
         met = metrics(res, self.spec.control_period, s.exclude_after_switch)
-        met["stance_normal_force_min"] = forces.normal_min
-        met["stance_friction_ratio_max"] = forces.ratio_max
+        met["stance_normal_force_min"], met["stance_friction_ratio_max"] = (
+            forces.normal_min, forces.ratio_max)
         met["stance_contact"] = {**forces.as_dict(), "friction": s.friction,
                                  "checked_per_period": s.substeps + 1}
         met["stance_foot"] = s.stance_foot
