@@ -124,3 +124,11 @@ def test_zero_torque_is_refused_in_studies():
     compass = ChainModel(load_passive_problem(ROOT / "problems/compass-gait.toml").robot, 0.05)
     with pytest.raises(SpecError, match="robustness studies"):
         parametric_law("zero_torque", compass, runtime_model=True)
+
+
+def test_the_built_in_passive_controller_is_the_walkers_law():
+    """controllers/passive.toml (what simulate and stability walk) and the law
+    limit-cycle's walker uses (analysis.passive.ZERO_TORQUE) are one law on one grid."""
+    from gaitopt.analysis.passive import ZERO_TORQUE
+    assert (PASSIVE.kind, PASSIVE.control_period) == (ZERO_TORQUE.kind,
+                                                       ZERO_TORQUE.control_period)

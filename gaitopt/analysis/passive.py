@@ -39,7 +39,7 @@ from gaitopt.control.stairs import Stairs
 from gaitopt.core.errors import SolverError
 from gaitopt.core.gait import Gait, HeelStrike
 from gaitopt.model.chain import ChainModel
-from gaitopt.model.phases import rigid_leg_map, step_phases
+from gaitopt.model.phases import rigid_leg_map
 
 #: Half the longest step a passive walk may take [s, or the model's time unit].
 PERIOD_HALF = 10.0
@@ -105,13 +105,6 @@ class PassiveWalker:
 
     def __init__(self, model: ChainModel, step_height: float = 0.0):
         self.model, self.step_height = model, float(step_height)
-        self.phases = step_phases(model)
-        self.rigid = len(self.phases) > 1
-        n = model.n
-        T = rigid_leg_map(model) if self.rigid else np.eye(n)
-        self._full = np.kron(np.eye(2), T)                    # section -> (θ, θ̇)
-        # its left inverse (TᵀT)⁻¹Tᵀ: halves of a leg's two angles, exact in floating point
-        self._section = np.kron(np.eye(2), np.linalg.solve(T.T @ T, T.T))
         # a heel strike must land 1 mm ahead at least, within 2 x PERIOD_HALF of the step's
         # start; on stairs on the next tread, which reaches from 1 mm ahead on and on
         L = model.leg_length
@@ -121,6 +114,12 @@ class PassiveWalker:
                   if self.step_height else None)
         self.loop = ClosedLoop(model, ZERO_TORQUE, self._reference(), settings=settings,
                                stairs=stairs)
+        self.phases = self.loop.phases                # built once, by the loop
+        self.rigid = len(self.phases) > 1              # legs rigid through the heel strike
+        T = rigid_leg_map(model) if self.rigid else np.eye(model.n)
+        self._full = np.kron(np.eye(2), T)                    # section -> (θ, θ̇)
+        # its left inverse (TᵀT)⁻¹Tᵀ: halves of a leg's two angles, exact in floating point
+        self._section = np.kron(np.eye(2), np.linalg.solve(T.T @ T, T.T))
         self.map = StepMap(self.loop)
 
     def _reference(self) -> Gait:
@@ -218,7 +217,10 @@ def knee_strike_details(walker: PassiveWalker, sim: SimResult) -> dict:
     feet = np.array(model.swing_foot(sim.q.T)).T
     x0, x1 = feet[0, 0], feet[-1, 0]
     mid = (feet[:, 0] > x0 + 0.1 * (x1 - x0)) & (feet[:, 0] < x1 - 0.1 * (x1 - x0))
-    energy = lambda x: float(model.energy(x[:n], x[n:]))          # noqa: E731
+
+    def energy(x) -> float:
+        return float(model.energy(x[:n], x[n:]))
+
     hs = sim.heel_strikes[0]
     t_knee = sim.t[k]
     closing = float(locked.locks[1] @ sim.dq[k - 1])        # d(swing flexion)/dt

@@ -69,7 +69,8 @@ class Step:
 
 
 def _phase_functions(period: ca.Function, Tf: float, chunk: int, k: str,
-                     reset: ca.Function | None) -> list[ca.Function]:
+                     reset: ca.Function | None, guard: ca.Function | None
+                     ) -> list[ca.Function]:
     """The sensitivity Functions of one phase of the step (names ending in ``k``: ``_i``
     for phase i of a robot with several, '' for one): a period with its Jacobian (dt free), ``chunk``
     periods of T_f with Φ = ∂(x, z)/∂x⁺₀ carried along, and for a phase a guard ends the
@@ -104,12 +105,23 @@ def _phase_functions(period: ca.Function, Tf: float, chunk: int, k: str,
             ["x", "z", "t_ref", "dt", "gains"], ["x_next", "z_next", "J", "dxzdt", "dgdt", "g"]))
         xm = ca.MX.sym("x_minus", 2 * n)
         x_p, rate = reset(xm)
-        g = period(xm, ca.DM.zeros(n), 0.0, 0.0, ca.DM.zeros(period.size1_in(4)))[5][_GUARD]
+        g = guard(xm[:n])
         out.append(ca.Function(
             f"step_phase_reset{k}", [xm],
             [x_p, ca.densify(ca.jacobian(x_p, xm)), ca.densify(ca.jacobian(g, xm)), rate],
             ["x_minus"], ["x_plus", "D_reset", "grad_g", "closing_rate"]))
     return out
+
+
+def _polish(dt: float, Tf: float, guard) -> float:
+    """Newton on an event's guard inside a period, to machine precision: ``guard(dt) ->
+    (g, dg/dt)``; dt kept in [0, Tf]."""
+    for _ in range(8):
+        g, rate = guard(dt)
+        if abs(g) < 1e-15 or rate == 0:
+            break
+        dt = min(max(dt - g / rate, 0.0), Tf)
+    return dt
 
 
 class StepMap:
@@ -127,8 +139,10 @@ class StepMap:
         self.K = chunk
         fns = []
         suffixes = [""] if len(cl.phases) == 1 else [f"_{i}" for i in range(len(cl.phases))]
-        for period, k, reset in zip(cl.symbolic["periods"], suffixes, cl.symbolic["resets"]):
-            fns += _phase_functions(period, cl.spec.control_period, chunk, k, reset)
+        for period, k, reset, phase in zip(cl.symbolic["periods"], suffixes,
+                                           cl.symbolic["resets"], cl.phases):
+            fns += _phase_functions(period, cl.spec.control_period, chunk, k, reset,
+                                    phase.guard)
         xm = ca.MX.sym("x_minus", 2 * n)
         x_plus = cl.symbolic["touchdown"](xm, 0.0)[4]
         fns.append(ca.Function(
@@ -231,12 +245,11 @@ class StepMap:
         cl, n = self.cl, self.n
         Tf, gains = cl.spec.control_period, cl.gains
         period = cl.period_call(0, phase)
-        dt = locate_guard(period, x, z, t_ref, Tf, gains)
-        for _ in range(8):                       # Newton on the guard, to machine precision
-            x_m, z_m, J, dxzdt, dgdt, g = self._guard_sens[phase](x, z, t_ref, dt, gains)
-            if abs(g[0]) < 1e-15 or dgdt[0] == 0:
-                break
-            dt = min(max(dt - g[0] / dgdt[0], 0.0), Tf)
+
+        def guard(d):
+            *_, dgdt, g = self._guard_sens[phase](x, z, t_ref, d, gains)
+            return g[0], dgdt[0]
+        dt = _polish(locate_guard(period, x, z, t_ref, Tf, gains), Tf, guard)
         x_m, z_m, J, dxzdt, dgdt, g = self._guard_sens[phase](x, z, t_ref, dt, gains)
         ev = period(x, z, t_ref, dt, gains)[5]
         if contact_loss(ev, cl.settings):
@@ -259,12 +272,11 @@ class StepMap:
         dt = locate_touchdown(period, x, z, t_ref, Tf, gains, self.ground)
         tread = 0.0 if self.ground is None else float(self.ground(
             float(period(x, z, t_ref, dt, gains)[5][0])))     # the tread's height there
-        for _ in range(8):                       # Newton on the guard, to machine precision
-            x_m, J, dxdt, dydt = self._sens[phase](x, z, t_ref, dt, gains)
-            y = float(np.array(cl.model.swing_foot(x_m[:self.n]))[1, 0]) - tread
-            if abs(y) < 1e-15 or dydt[0] == 0:
-                break
-            dt = min(max(dt - y / dydt[0], 0.0), Tf)
+
+        def guard(d):
+            x_d, _, _, dydt = self._sens[phase](x, z, t_ref, d, gains)
+            return float(np.array(cl.model.swing_foot(x_d[:self.n]))[1, 0]) - tread, dydt[0]
+        dt = _polish(dt, Tf, guard)
         x_m, J, dxdt, dydt = self._sens[phase](x, z, t_ref, dt, gains)
         ev = period(x, z, t_ref, dt, gains)[5]    # the contact up to the touchdown
         if contact_loss(ev, cl.settings):

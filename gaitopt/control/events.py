@@ -216,11 +216,17 @@ def guard_masks(events: np.ndarray, guard_before: float) -> np.ndarray:
 
 def locate_guard(call, x, z, t_ref: float, Tf: float, gains) -> float:
     """Time inside the period where the phase's guard reaches 0, to 1e-9 s."""
-    g0 = float(call(x, z, t_ref, 0.0, gains)[5][_E["phase_guard"]])
-    if g0 <= 0:
+    return _locate_zero(call, x, z, t_ref, Tf, gains,
+                        lambda ev: float(ev[_E["phase_guard"]]))
+
+
+def _locate_zero(call, x, z, t_ref: float, Tf: float, gains, value) -> float:
+    """The first dt in the period where ``value(events)`` falls to 0 (false position, to
+    1e-9 s); 0 if it is not above 0 at the period's start."""
+    v0 = value(call(x, z, t_ref, 0.0, gains)[5])
+    if v0 <= 0:
         return 0.0
-    return first_crossing(lambda dt: -float(call(x, z, t_ref, dt, gains)[5][_E["phase_guard"]]),
-                          Tf, -g0, 1e-9)
+    return first_crossing(lambda dt: -value(call(x, z, t_ref, dt, gains)[5]), Tf, -v0, 1e-9)
 
 
 def ground_gap(events, ground=None) -> float:
@@ -231,11 +237,7 @@ def ground_gap(events, ground=None) -> float:
 
 def locate_touchdown(call, x, z, t_ref: float, Tf: float, gains, ground=None) -> float:
     """Time inside the period where the swing foot reaches the ground, to 1e-9 s."""
-    y0 = ground_gap(call(x, z, t_ref, 0.0, gains)[5], ground)
-    if y0 <= 0:
-        return 0.0
-    return first_crossing(lambda dt: -ground_gap(call(x, z, t_ref, dt, gains)[5], ground),
-                          Tf, -y0, 1e-9)
+    return _locate_zero(call, x, z, t_ref, Tf, gains, lambda ev: ground_gap(ev, ground))
 
 
 def classify_contact(t: float, x_minus: np.ndarray, lifted: bool, step_length: float,
