@@ -238,6 +238,13 @@ class BipedModel:
         an input (:func:`dynamics_terms_function`)."""
         return dynamics_terms_function(self.params.g, self.slope)
 
+    def body(self, x, base) -> tuple[list, list, list, list]:
+        """The robot as bodies for the floating-base model (eqs. 2.20, 2.28): joint points
+        (stance foot = ``base``, ..., swing foot), the links' COMs, their masses and
+        inertias, at coordinates ``x`` (q; θ = M q) — symbolic SX."""
+        geo = body_geometry(ca.mtimes(ca.DM(self.M), x), self.params, base)
+        return list(geo.points), list(geo.coms), list(self.params.m), list(self.params.I)
+
     # -------------------------------------------------------------- numerics
     def functions(self) -> dict[str, ca.Function]:
         """All named Functions of the model, by name."""

@@ -325,6 +325,13 @@ class ChainModel:
         masses += [s.hip_mass, s.foot_mass, s.foot_mass]
         return pts, coms, masses, inert
 
+    def body(self, x, base) -> tuple[list, list, list, list]:
+        """The robot as bodies for the floating-base model: joint points (stance foot =
+        ``base``, ..., swing foot), the COMs (links, then the hip's and feet's point
+        masses), their masses and the links' inertias, at angles ``x`` — symbolic SX."""
+        pts, coms, masses, inert = self._geometry(x, base)
+        return list(pts), list(coms), list(masses), list(inert)
+
     def relabel_matrix(self) -> np.ndarray:
         """θ_new = R θ: the legs swap (order reversed) with their angles negated (a link
         pointing down from the hip now points up from the foot); the torso keeps its."""

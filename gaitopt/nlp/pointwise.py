@@ -44,16 +44,27 @@ def pointwise_derivatives(point_fns: list[ca.Function], w: ca.MX, p: ca.MX, Y: c
         f, g: objective and constraints as MX expressions of (w, p, Y).
         offset: index in w of the first point's z; the points' z follow contiguously.
     """
-    point, jac_point, hess_point = point_fns
-    nz, ny, M = point.size1_in(0), point.size1_out(0), Y.size2()
-    n_w = w.numel()
+    return blockwise_derivatives([(point_fns, Y, offset)], w, p, f, g)
 
-    Z = ca.reshape(w[offset:offset + nz * M], nz, M)
-    Yv = ca.vec(Y)
-    # dY/dw: block diagonal in the points' columns, zero elsewhere
-    blocks = ca.horzsplit(jac_point.map(M, "serial")(Z), nz)
-    dY = ca.horzcat(ca.MX(ny * M, offset), ca.diagcat(*blocks),
-                    ca.MX(ny * M, n_w - offset - nz * M))
+
+def blockwise_derivatives(blocks: list[tuple[list[ca.Function], ca.MX, int]], w: ca.MX,
+                          p: ca.MX, f: ca.MX, g: ca.MX) -> dict[str, ca.Function]:
+    """:func:`pointwise_derivatives` for several blocks of points, each with its own point
+    Function (the domains of a multi-domain NLP): ``blocks`` holds (point_fns, Y, offset)
+    per block, the blocks' points contiguous in w and not overlapping."""
+    n_w = w.numel()
+    dYs, Zs = [], []
+    for (point, jac_point, _), Y, offset in blocks:
+        nz, ny, M = point.size1_in(0), point.size1_out(0), Y.size2()
+        Z = ca.reshape(w[offset:offset + nz * M], nz, M)
+        # dY/dw: block diagonal in the points' columns, zero elsewhere
+        jb = ca.horzsplit(jac_point.map(M, "serial")(Z), nz)
+        dYs.append(ca.horzcat(ca.MX(ny * M, offset), ca.diagcat(*jb),
+                              ca.MX(ny * M, n_w - offset - nz * M)))
+        Zs.append(Z)
+    dY = ca.vertcat(*dYs)
+    Ys = [Y for _, Y, _ in blocks]
+    Yv = ca.vertcat(*[ca.vec(Y) for Y in Ys])
 
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
     grad_f = ca.gradient(f, w) + ca.mtimes(dY.T, ca.gradient(f, Yv))
@@ -61,22 +72,26 @@ def pointwise_derivatives(point_fns: list[ca.Function], w: ca.MX, p: ca.MX, Y: c
     L = lam_f * f + ca.dot(lam_g, g)
     H_outer, _ = ca.hessian(L, ca.vertcat(w, Yv))
     H_ww, H_wY, H_YY = H_outer[:n_w, :n_w], H_outer[:n_w, n_w:], H_outer[n_w:, n_w:]
-    mu = ca.reshape(ca.gradient(L, Yv), ny, M)
-    hblocks = ca.horzsplit(hess_point.map(M, "serial")(Z, mu), nz)
-    H_points = ca.diagcat(ca.MX(offset, offset), *hblocks,
-                          ca.MX(n_w - offset - nz * M, n_w - offset - nz * M))
+    mu_all, pos = ca.gradient(L, Yv), 0
     cross = ca.mtimes(H_wY, dY)
     H = H_ww + cross + cross.T + ca.mtimes(dY.T, ca.mtimes(H_YY, dY))
-    H = ca.triu(H) + H_points
+    H = ca.triu(H)
+    for ((point, _, hess_point), Y, offset), Z in zip(blocks, Zs):
+        nz, ny, M = point.size1_in(0), point.size1_out(0), Y.size2()
+        mu = ca.reshape(mu_all[pos:pos + ny * M], ny, M)
+        pos += ny * M
+        hblocks = ca.horzsplit(hess_point.map(M, "serial")(Z, mu), nz)
+        H = H + ca.diagcat(ca.MX(offset, offset), *hblocks,
+                           ca.MX(n_w - offset - nz * M, n_w - offset - nz * M))
 
-    Y_of_w = point.map(M, "serial")(Z)
-    sub = lambda exprs, extra: ca.Function("tmp", [w, p, Y] + extra, exprs)
+    Y_of_w = [point.map(Y.size2(), "serial")(Z) for ((point, _, _), Y, _), Z in zip(blocks, Zs)]
+    sub = lambda exprs, extra: ca.Function("tmp", [w, p, *Ys] + extra, exprs)
     fns = {}
-    out = sub([f, grad_f], [])(w, p, Y_of_w)
+    out = sub([f, grad_f], [])(w, p, *Y_of_w)
     fns["grad_f"] = ca.Function("nlp_grad_f", [w, p], out, ["x", "p"], ["f", "grad_f_x"])
-    out = sub([g, jac_g], [])(w, p, Y_of_w)
+    out = sub([g, jac_g], [])(w, p, *Y_of_w)
     fns["jac_g"] = ca.Function("nlp_jac_g", [w, p], out, ["x", "p"], ["g", "jac_g_x"])
-    out = sub([H], [lam_f, lam_g])(w, p, Y_of_w, lam_f, lam_g)
+    out = sub([H], [lam_f, lam_g])(w, p, *Y_of_w, lam_f, lam_g)
     fns["hess_lag"] = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [out],
                                   ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     return fns
