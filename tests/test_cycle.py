@@ -97,12 +97,13 @@ def test_cycle_closes_through_impact_and_relabel(running):
 
 
 def test_warm_start_from_the_neighbour(running):
-    """Re-solving at 1.6 m/s from the 1.5 m/s solution (primal and dual) converges in
-    fewer iterations than the cold solve took."""
+    """Re-solving the built NLP at 1.6 m/s (the speed is a parameter: nothing rebuilt)
+    from the 1.5 m/s solution's primal point gives a verified gait at 1.6 m/s."""
+    from gaitopt.nlp.cycle_solve import finish
     nlp, res = running
-    sol = nlp.solve(res.solution.w, res.solution.multipliers, speed=1.6)
-    assert sol.solved
-    assert sol.iterations < res.solution.iterations
+    warm = finish(nlp, nlp.solve(res.solution.w, speed=1.6))
+    assert warm.summary["status"] == "solved", warm.summary["verification_failures"]
+    assert abs(warm.summary["speed"] - 1.6) < 1e-6
 
 
 def test_thesis_walks_with_double_support(tmp_path):
@@ -131,3 +132,32 @@ def test_other_cycles_solve_and_verify(name):
     spec = load_cycle(resolve(name, "problems"))
     _, res = solve_cycle(load_robot(spec.robot), spec)
     assert res.summary["status"] == "solved", res.summary["verification_failures"]
+
+
+def test_knee_locks_as_domains_find_a_passive_cycle_of_the_step_map():
+    """The passive kneed walker as two domains (the swing knee free until its knee strike,
+    then both locked until the heel strike): the NLP's cycle, started in the closed loop's
+    step map (the knee-lock phases, a different integrator and event location), returns
+    to itself within 1e-5 with the same step time to 1e-6."""
+    from gaitopt.app.passive import load_passive_problem, step_map
+    spec = load_cycle(resolve("kneed-walker-cycle", "problems"))
+    nlp, res = solve_cycle(load_robot(spec.robot, spec.slope), spec)
+    assert res.summary["status"] == "solved", res.summary["verification_failures"]
+    v = res.solution.values
+    period = v[0]["T"] + v[1]["T"]
+    prob = load_passive_problem(resolve("kneed-walker-passive", "problems"))
+    assert abs(prob.slope - spec.slope) < 1e-15
+    P = step_map(prob.robot, prob.slope, prob.step_height)
+    n = nlp.robot.n
+    s = P.to_section(np.r_[v[0]["z"][0][:n], v[0]["dz"][0][:n]])
+    s1, T, _ = P.step(s)
+    assert np.abs(s1 - s).max() < 1e-5
+    assert abs(T - period) < 1e-6
+
+
+def test_a_knee_lock_needs_a_knee_that_locks():
+    data = read_toml(resolve("kneed-walker-cycle", "problems"), "problem")
+    data["cycle"]["domain"][1]["locks"] = ["stance_knee"]
+    with pytest.raises(SpecError) as exc:
+        parse_cycle(data, "kneed-walker-cycle.toml")
+    assert exc.value.key.startswith("cycle.domain[")

@@ -36,6 +36,13 @@ def test_shipped_problem_files_validate(path):
         with pytest.raises(SpecError, match="chain-gait"):
             load_problem(path)
         return
+    if tomllib.loads(path.read_text())["problem"].get("kind") == "cycle":
+        from gaitopt.app.cycle import load_cycle
+        spec = load_cycle(path)
+        assert spec.name and len(spec.domains) >= 2
+        with pytest.raises(SpecError, match="gaitopt optimize"):
+            load_problem(path)
+        return
     spec = load_problem(path)
     assert spec.name and spec.kind
 

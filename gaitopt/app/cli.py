@@ -179,7 +179,7 @@ def _report_commands(sub) -> None:
     p.add_argument("--quick", action="store_true", help="coarse meshes, fewer steps (CI)")
     p.add_argument("--only", default=None, metavar="SECTION[,SECTION]",
                    help="run only these report sections: design, constant-energy, sweep, "
-                        "periodic, control, smc-vs-ctc, stability, robustness, hzd, passive, walk")
+                        "periodic, control, smc-vs-ctc, stability, robustness, hzd, passive, domains, walk")
     p.add_argument("--quiet", "-q", action="store_true")
     p.set_defaults(func=c.cmd_reproduce)
     p = _add(sub, "bench", help="time the hot paths beside reference implementations")

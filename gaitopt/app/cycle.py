@@ -5,8 +5,8 @@ verify, write the result folder.
 Result folder: ``summary.json`` (keys of :mod:`gaitopt.nlp.cycle_solve`), ``cycle.npz``
 (per domain k: ``d{k}_t``, ``d{k}_z``, ``d{k}_dz``, ``d{k}_ddz``, ``d{k}_u``, ``d{k}_lam``
 at the collocation points; z = (the robot's coordinates, the stance foot's x, y)),
-``domains.csv``, ``phases.png`` (the domains on a time axis, ground reactions, feet) and
-``stick.png``.  A sweep writes ``sweep.csv``, ``sweep.png`` and one such folder a speed.
+``domains.csv``, ``phases.png`` (the domains on a time axis, ground reactions, feet),
+``stick.png`` and ``cycle.gif`` (four cycles in real time, the flight seen).  A sweep writes ``sweep.csv``, ``sweep.png`` and one such folder a speed.
 """
 from __future__ import annotations
 
@@ -50,13 +50,14 @@ def load_cycle(path: str | Path, overrides=()):
 def _robot(spec):
     from gaitopt.model.robot import load_robot
     try:
-        return load_robot(spec.robot)
+        return load_robot(spec.robot, spec.slope)
     except SpecError as exc:
         raise SpecError(f"{exc}", source=spec.source, key="robot.file") from None
 
 
-def write_cycle(out: Path, nlp, result) -> dict:
-    """The files of one solved cycle into ``out`` (a folder being written)."""
+def write_cycle(out: Path, nlp, result, gif: bool = True) -> dict:
+    """The files of one solved cycle into ``out`` (a folder being written); ``gif``: the
+    animation too (four cycles, real time)."""
     out.mkdir(parents=True, exist_ok=True)
     sol, s = result.solution, dict(result.summary)
     arrays = {}
@@ -72,6 +73,8 @@ def write_cycle(out: Path, nlp, result) -> dict:
                   for d in s["domains"]])
     io.save_figure(cycle_plots.phases_figure(nlp, sol), out / "phases.png")
     io.save_figure(cycle_plots.stick_figure(nlp, sol), out / "stick.png")
+    if gif:
+        cycle_plots.cycle_animation(nlp, sol, out / "cycle.gif")
     s.update({"problem": nlp.spec.name, "source": nlp.spec.source, "robot": nlp.robot.name,
               "kind": "cycle"})
     io.write_json(out / "summary.json", s)
@@ -114,7 +117,7 @@ def run_cycle_sweep(spec, out: Path, progress: Callable[[str], None] | None = No
                      "friction_required": s["friction_required"], "objective": s["objective"],
                      "failures": "; ".join(s["verification_failures"])})
         if res.solution.solved:
-            write_cycle(Path(out) / f"speed_{v:.4g}", nlp, res)
+            write_cycle(Path(out) / f"speed_{v:.4g}", nlp, res, gif=False)
     header = list(rows[0])
     io.write_csv(Path(out) / "sweep.csv", header, [[r[h] for h in header] for r in rows])
     io.save_figure(cycle_plots.sweep_figure(rows, f"{spec.name}: speed sweep"),

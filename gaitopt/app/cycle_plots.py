@@ -14,6 +14,16 @@ from gaitopt.nlp.collocation import CollocationLayout
 COLOURS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3")
 
 
+def leg_points(robot) -> tuple[list[int], list[int]]:
+    """The joint points' indices of the stance leg with the torso, and of the swing leg
+    from the hip (points run stance foot, ..., hip, [torso top], ..., swing foot; the legs
+    are alike, so a chain has a torso when its number of links is odd)."""
+    n = robot.n
+    t = n % 2
+    k = (n - t) // 2
+    return list(range(k + 1 + t)), [k] + list(range(k + 1 + t, n + 1))
+
+
 def cycle_samples(nlp, sol, refine: int = 8) -> list[dict]:
     """Per domain: t (on the cycle's clock), z, the feet (k, 2, 2) and the forces per body
     foot (A, B: tangential, normal; NaN off the ground), on the scheme's interpolant."""
@@ -72,6 +82,7 @@ def phases_figure(nlp, sol, title: str = "") -> Figure:
 def stick_figure(nlp, sol, frames: int = 5, title: str = "") -> Figure:
     """Snapshots of the robot through the cycle, coloured by domain, in the world frame."""
     robot = nlp.robot
+    legs = leg_points(robot)
     fig = Figure(figsize=(9, 3.8))
     ax = fig.subplots()
     for k, s in enumerate(cycle_samples(nlp, sol)):
@@ -79,8 +90,10 @@ def stick_figure(nlp, sol, frames: int = 5, title: str = "") -> Figure:
         for j in idx:
             z = s["z"][j]
             P = np.array(robot.joint_positions(z[:robot.n])) + z[robot.n:, None]
-            ax.plot(P[0], P[1], "-o", color=COLOURS[k % len(COLOURS)], ms=2, lw=1.2,
-                    alpha=0.85, label=s["name"] if j == idx[0] else None)
+            for leg, style in zip(legs, ("-o", "--o")):
+                ax.plot(P[0, leg], P[1, leg], style, color=COLOURS[k % len(COLOURS)], ms=2,
+                        lw=1.2, alpha=0.85,
+                        label=s["name"] if j == idx[0] and style == "-o" else None)
     ax.axhline(0, color="0.4", lw=1)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
@@ -105,3 +118,44 @@ def sweep_figure(rows: list[dict], title: str = "") -> Figure:
     fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def cycle_animation(nlp, sol, path, cycles: int = 4, fps: int = 25) -> None:
+    """Animated GIF of ``cycles`` cycles in real time (Pillow writer): the robot in the
+    world frame, the domain's name on every frame (the flight visible as both feet off
+    the ground); each cycle is the first shifted forward by the stride (the support
+    exchange makes the next step the mirror of this one, the same joints drawn)."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    robot, stride = nlp.robot, nlp.stride_of(sol.w)
+    samples = cycle_samples(nlp, sol, refine=4)
+    t = np.concatenate([s["t"] for s in samples])
+    z = np.concatenate([s["z"] for s in samples])
+    name = sum(([s["name"]] * len(s["t"]) for s in samples), [])
+    period = sum(v["T"] for v in sol.values)
+    frames = [(c, float(tt)) for c in range(cycles)
+              for tt in np.arange(0.0, period, 1.0 / fps)]
+    fig = Figure(figsize=(7, 3.2))
+    ax = fig.add_subplot()
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_aspect("equal")
+    ax.set_ylim(-0.05, 1.5)
+    ax.set_xlabel("x [m]")
+    legs = leg_points(robot)
+    stance, = ax.plot([], [], "-o", color="C0", lw=2, ms=3)
+    swing, = ax.plot([], [], "--o", color="C3", lw=2, ms=3)
+    label = ax.text(0.02, 0.9, "", transform=ax.transAxes, fontsize=8)
+    ax.set_title(f"{nlp.spec.name}: {stride / period:.2f} m/s", fontsize=10)
+
+    def draw(frame):
+        c, tt = frame
+        i = min(int(np.searchsorted(t, tt)), len(t) - 1)
+        P = np.array(robot.joint_positions(z[i][:robot.n])) + z[i][robot.n:, None]
+        P[0] += c * stride
+        stance.set_data(P[0, legs[0]], P[1, legs[0]])
+        swing.set_data(P[0, legs[1]], P[1, legs[1]])
+        ax.set_xlim(P[0].mean() - 1.5, P[0].mean() + 1.5)
+        label.set_text(f"t = {c * period + tt:.2f} s, {name[i]}")
+        return stance, swing, label
+
+    FuncAnimation(fig, draw, frames=frames, blit=False).save(str(path),
+                                                             writer=PillowWriter(fps=fps))

@@ -101,6 +101,11 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
         if isinstance(p, Mapping) and p.get("kind") == "chain_gait":
             raise SpecError("a gait of a chain biped from a model file: run it with "
                             "`gaitopt chain-gait FILE --out DIR`", key="problem.kind")
+        if isinstance(p, Mapping) and p.get("kind") == "cycle":
+            raise SpecError("a gait of several domains (kind = \"cycle\"): solve it with "
+                            "`gaitopt optimize FILE --out DIR` or `gaitopt sweep FILE --out "
+                            "DIR`; the closed loop does not walk domains yet",
+                            key="problem.kind")
         if isinstance(p, Mapping) and p.get("kind") == "passive":
             raise SpecError("a passive-walking problem: run it with `gaitopt limit-cycle "
                             "FILE --out DIR`", key="problem.kind")

@@ -5,8 +5,9 @@ e_d), the geometry and energies of the five links (:mod:`.kinematics`, eqs. 2.1-
 :class:`~.biped.BipedModel` whose every quantity is a named ``casadi.Function`` derived
 by AD (eqs. 2.14-2.29), and the 7-DOF flight model, plastic impact and relabelling
 (:mod:`.impact`, eqs. 2.30-2.47); any planar chain from a model file (:mod:`.chain_spec`,
-:mod:`.chain`), the phases of a step (:mod:`.phases`: McGeer's knee locks) and the one
-robot interface (:mod:`.robot`).
+:mod:`.chain`), the phases of a step (:mod:`.phases`: McGeer's knee locks), the floating-base model of
+any robot with its contact sets (:mod:`.floating`: flight, double support, impacts) and
+the one robot interface (:mod:`.robot`).
 
 May import: ``gaitopt.core``.
 """

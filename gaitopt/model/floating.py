@@ -29,6 +29,8 @@ from gaitopt.model.kinematics import kinetic_energy, lagrangian_terms, potential
 
 #: The feet a contact set may hold on the ground, in the order of λ's pairs.
 CONTACT_NAMES = ("stance_foot", "swing_foot")
+#: The knees a domain may hold locked (the rows of the robot's knee matrix).
+LOCK_NAMES = ("stance_knee", "swing_knee")
 
 
 class _Masses:
@@ -130,20 +132,34 @@ class FloatingModel:
         return [2 * CONTACT_NAMES.index(c) + k for c in CONTACT_NAMES if c in contacts
                 for k in (0, 1)]
 
-    def forward_dynamics(self, contacts: tuple[str, ...]) -> ca.Function:
-        """``(z, dz, u) -> (ddz, lam)`` of the domain with ``contacts`` on the ground: the
-        KKT system of the constrained dynamics (lam: the contacts' forces, 2 a foot)."""
-        key = ("forward", tuple(contacts))
+    def lock_rows(self, locks: tuple[str, ...]) -> np.ndarray:
+        """A (k x n_f): the locked knees' flexion rates A ż (the robot's knee matrix rows,
+        the stance knee's first), held at zero by a lock."""
+        bad = [c for c in locks if c not in LOCK_NAMES]
+        K = np.asarray(self.robot.knee_matrix, float)
+        if bad or (locks and len(K) != 2):
+            raise ValueError(f"locks {list(locks)}: expected knees from {LOCK_NAMES} of a "
+                             f"robot with two knees (it has {len(K)})")
+        rows = [K[LOCK_NAMES.index(c)] for c in LOCK_NAMES if c in locks]
+        return np.hstack([np.array(rows).reshape(-1, self.n), np.zeros((len(rows), 2))])
+
+    def forward_dynamics(self, contacts: tuple[str, ...],
+                         locks: tuple[str, ...] = ()) -> ca.Function:
+        """``(z, dz, u) -> (ddz, lam)`` of the domain with ``contacts`` on the ground and
+        ``locks`` held: the KKT system of the constrained dynamics (lam: the contacts'
+        forces, 2 a foot, then the locks' torques)."""
+        key = ("forward", tuple(contacts), tuple(locks))
         if key not in self._cache:
-            self._cache[key] = _forward(self, tuple(contacts))
+            self._cache[key] = _forward(self, tuple(contacts), tuple(locks))
         return self._cache[key]
 
-    def impact(self, contacts: tuple[str, ...]) -> ca.Function:
+    def impact(self, contacts: tuple[str, ...], locks: tuple[str, ...] = ()) -> ca.Function:
         """``(z, dz_minus) -> (dz_plus, Lam)``: the plastic impact with the new contact set
-        ``contacts`` (every foot in it at rest after; Lam its impulses, 2 a foot)."""
-        key = ("impact", tuple(contacts))
+        ``contacts`` and ``locks`` (every foot in it at rest after, every lock's knee
+        still; Lam the impulses, 2 a foot, then one a lock)."""
+        key = ("impact", tuple(contacts), tuple(locks))
         if key not in self._cache:
-            self._cache[key] = _impact(self, tuple(contacts))
+            self._cache[key] = _impact(self, tuple(contacts), tuple(locks))
         return self._cache[key]
 
 
@@ -161,37 +177,47 @@ def _link_ends(pts, i: int, n_links: int):
     return (pts[k] if j == 0 else pts[k + t + j]), pts[k + t + j + 1]
 
 
-def _forward(model: FloatingModel, contacts: tuple[str, ...]) -> ca.Function:
+def _constraints(model: FloatingModel, z, dz, contacts, locks):
+    """The constraint Jacobian of a set of contacts and locks and its J̇ ż."""
+    rows = model.contact_rows(contacts)
+    A = ca.DM(model.lock_rows(locks))
+    J = ca.vertcat(model.contact_jacobian(z)[rows, :], A)
+    a = ca.vertcat(model.contact_bias(z, dz)[rows], ca.SX.zeros(A.size1()))
+    return J, a
+
+
+def _forward(model: FloatingModel, contacts: tuple[str, ...],
+             locks: tuple[str, ...] = ()) -> ca.Function:
     """The KKT solve of the constrained dynamics as one SX straight-line program (a
     symbolic solve of the small (n + 2 + c) system: fast to call, for replays)."""
-    nf, rows = model.nf, model.contact_rows(contacts)
+    nf = model.nf
     z, dz = ca.SX.sym("z", nf), ca.SX.sym("dz", nf)
     u = ca.SX.sym("u", model.input_matrix.shape[1])
     D = model.mass_matrix(z)
     rhs = ca.mtimes(ca.DM(model.input_matrix), u) - model.bias(z, dz) - model.gravity(z)
-    name = "constrained_dynamics_" + "_".join(contacts) if rows else "flight_dynamics"
-    if not rows:
-        return ca.Function(name, [z, dz, u], [ca.solve(D, rhs), ca.SX(0, 1)],
+    name = "_".join(("constrained_dynamics",) + contacts + locks)
+    if not contacts and not locks:
+        return ca.Function("flight_dynamics", [z, dz, u], [ca.solve(D, rhs), ca.SX(0, 1)],
                            ["z", "dz", "u"], ["ddz", "lam"])
-    J = model.contact_jacobian(z)[rows, :]
-    a = model.contact_bias(z, dz)[rows]
-    c = len(rows)
+    J, a = _constraints(model, z, dz, contacts, locks)
+    c = J.size1()
     K = ca.blockcat([[D, -J.T], [J, ca.SX(c, c)]])
     sol = ca.solve(K, ca.vertcat(rhs, -a))
     return ca.Function(name, [z, dz, u], [sol[:nf], sol[nf:]], ["z", "dz", "u"],
                        ["ddz", "lam"], {"cse": True})
 
 
-def _impact(model: FloatingModel, contacts: tuple[str, ...]) -> ca.Function:
+def _impact(model: FloatingModel, contacts: tuple[str, ...],
+            locks: tuple[str, ...] = ()) -> ca.Function:
     nf, rows = model.nf, model.contact_rows(contacts)
     z, dzm = ca.MX.sym("z", nf), ca.MX.sym("dz_minus", nf)
     D = model.mass_matrix(z)
-    J = model.contact_jacobian(z)[rows, :]
-    c = len(rows)
+    J = ca.vertcat(model.contact_jacobian(z)[rows, :], ca.DM(model.lock_rows(locks)))
+    c = J.size1()
     K = ca.blockcat([[D, -J.T], [J, ca.MX(c, c)]])
     sol = ca.solve(K, ca.vertcat(ca.mtimes(D, dzm), ca.MX(c, 1)))
-    return ca.Function("impact_" + "_".join(contacts), [z, dzm], [sol[:nf], sol[nf:]],
-                       ["z", "dz_minus"], ["dz_plus", "Lam"])
+    return ca.Function("_".join(("impact",) + contacts + locks), [z, dzm],
+                       [sol[:nf], sol[nf:]], ["z", "dz_minus"], ["dz_plus", "Lam"])
 
 
 def lift(x, dx, base=(0.0, 0.0), base_velocity=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:

@@ -5,7 +5,10 @@ the one place that knows the order of w), per-point derivatives (:mod:`.pointwis
 the ``[nlp]``/``[sweep]`` sections of a problem file (:mod:`.spec`), the constraint
 groups and objective terms (:mod:`.constraints`), the NLP itself (:mod:`.problem`),
 the independent verification of a solution (:mod:`.verify`), initial guesses
-(:mod:`.guess`) and solving: stages, continuation, sweeps (:mod:`.solve`).
+(:mod:`.guess`) and solving: stages, continuation, sweeps (:mod:`.solve`); gaits as
+cycles of domains (running, double support): their problem files (:mod:`.cycle_spec`),
+the multi-domain NLP (:mod:`.cycle`), its first guess, checks and solving
+(:mod:`.cycle_guess`, :mod:`.cycle_verify`, :mod:`.cycle_solve`).
 
 May import: ``gaitopt.core``, ``gaitopt.model``, ``gaitopt.design``.
 """

@@ -37,12 +37,17 @@ import numpy as np
 
 from gaitopt.model.floating import CONTACT_NAMES, FloatingModel
 from gaitopt.nlp.collocation import CollocationLayout
-from gaitopt.nlp.cycle_spec import CycleSpec, DomainSpec, edge_feet
+from gaitopt.nlp.cycle_spec import CycleSpec, DomainSpec, edge_feet, edge_locks, impact_set
 from gaitopt.nlp.pointwise import blockwise_derivatives, point_functions
 
 #: Ipopt statuses taken as solved.
 SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _DOMAIN_KEYS = ("T", "z", "dz", "ddz", "u", "lam")
+
+
+def _impulses(contacts: tuple[str, ...], locks: tuple[str, ...]) -> int:
+    """Multipliers of a constraint set: 2 a foot (tangential, normal), 1 a locked knee."""
+    return 2 * len(contacts) + len(locks)
 
 
 @dataclass(frozen=True)
@@ -92,9 +97,10 @@ class CycleNLP:
         self.layouts = tuple(CollocationLayout(d.intervals, spec.scheme,
                                                n_coordinates=fm.nf) for d in spec.domains)
         nD = len(spec.domains)
-        sizes = [2 * len(self.impact_contacts(i)) if d.reset == "impact" else None
+        sizes = [_impulses(*self.impact_set(i)) if d.reset == "impact" else None
                  for i, d in enumerate(spec.domains)]
-        self.n_point = [3 * self.nf + self.m + 2 * len(d.contacts) for d in spec.domains]
+        self.n_point = [3 * self.nf + self.m + _impulses(d.contacts, d.locks)
+                        for d in spec.domains]
         n_w = nD + sum(self.nf + c for c in sizes if c is not None) + sum(
             k * lay.n_points for k, lay in zip(self.n_point, self.layouts))
         self.w = w = ca.MX.sym("w", n_w)
@@ -147,6 +153,7 @@ class CycleNLP:
         self._problem, self._opts = {"x": w, "p": p, "f": fg[0], "g": fg[1]}, opts
         self.solver = ca.nlpsol("cycle", "ipopt", self._problem, opts)
         self._warm_solver = None
+        self.coarse = None          # the half mesh of a cold solve (cycle_solve), once built
         self.build_time_s = time.perf_counter() - t0
 
     def _point_function(self, i: int, d: DomainSpec) -> ca.Function:
@@ -161,16 +168,20 @@ class CycleNLP:
         for j, r in enumerate(rows):
             full[r] = lam[j]
         acc = fm.contact_acceleration(z, dz, ddz)
-        y = ca.vertcat(fm.dynamics_residual(z, dz, ddz, u, full),
-                       acc[rows] if rows else ca.SX(0, 1), ca.vec(fm.feet(z)))
+        A = ca.DM(fm.lock_rows(d.locks))              # the locks' torques act through Aᵀ
+        residual = fm.dynamics_residual(z, dz, ddz, u, full) - ca.mtimes(A.T, lam[len(rows):])
+        y = ca.vertcat(residual, acc[rows] if rows else ca.SX(0, 1), ca.vec(fm.feet(z)))
         return ca.Function(f"cycle_point_{i}", [v], [y], {"cse": True})
 
-    def impact_contacts(self, i: int) -> tuple[str, ...]:
-        """The contact set of edge i's impact, in its domain's labels (before relabelling)."""
+    def impact_set(self, i: int) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """The contacts and locks of edge i's impact, in its domain's labels (before
+        relabelling): :func:`~gaitopt.nlp.cycle_spec.impact_set`."""
         a, b = self.spec.domains[i], self.spec.domains[(i + 1) % len(self.spec.domains)]
-        swap = {"stance_foot": "swing_foot", "swing_foot": "stance_foot"}
-        after = {swap[c] if a.relabel else c for c in b.contacts}
-        return tuple(c for c in CONTACT_NAMES if c in after)
+        return impact_set(a, b)
+
+    def impact_contacts(self, i: int) -> tuple[str, ...]:
+        """The feet of edge i's impact, in its domain's labels."""
+        return self.impact_set(i)[0]
 
     def pack(self, domains: list[dict], edges: list[dict | None]) -> np.ndarray:
         """w from per-domain dicts (T, and z, dz, ddz, u, lam as (M, k) arrays) and per-edge
@@ -220,7 +231,7 @@ class CycleNLP:
             umin = -umax
             if self.robot.actuated[0] and "stance_foot" not in d.contacts:
                 umin[0] = umax[0] = 0.0             # the ankle pushes on nothing in the air
-            c = 2 * len(d.contacts)
+            c = _impulses(d.contacts, d.locks)
             plo = np.r_[np.full(n, -np.pi), -10.0, -1.0, np.full(nf, -30.0),
                         np.full(nf, -1e3), umin, np.full(c, -1e4)]
             phi = np.r_[np.full(n, np.pi), 10.0, 3.0, np.full(nf, 30.0), np.full(nf, 1e3),
@@ -246,7 +257,8 @@ class CycleNLP:
 
     def _domain_constraints(self, i: int) -> None:
         s, d, v, lay = self.spec, self.spec.domains[i], self.sym[i], self.layouts[i]
-        fm, n, name = self.model, self.robot.n, d.name
+        fm, name = self.model, d.name
+        n = self.robot.n
         M, Y, nf = lay.n_points, self.Y[i], self.nf
         self._add(f"{name}: dynamics", Y[:nf, :], 0.0, 0.0)
         X, F = ca.vertcat(v["z"], v["dz"]), ca.vertcat(v["dz"], v["ddz"])
@@ -255,12 +267,16 @@ class CycleNLP:
         rows = fm.contact_rows(d.contacts)
         if rows:
             self._add(f"{name}: contact acceleration", Y[nf:nf + len(rows), :], 0.0, 0.0)
-            self._friction(f"{name}: contact force", v["lam"], s.friction)
+            self._friction(f"{name}: contact force", v["lam"][:len(rows), :], s.friction)
+        if d.locks:
+            A = ca.DM(fm.lock_rows(d.locks))
+            self._add(f"{name}: locked knees", ca.mtimes(A, v["ddz"]), 0.0, 0.0)
         feet = Y[nf + len(rows):, :]              # stance x, y, swing x, y per point
         nxt = s.domains[(i + 1) % len(s.domains)]
         landed, _ = edge_feet(d, nxt)
         prev = s.domains[i - 1]
-        _, lifted_before = edge_feet(prev, d)
+        swap = {"stance_foot": "swing_foot", "swing_foot": "stance_foot"}
+        lifted_before = [swap[f] if prev.relabel else f for f in edge_feet(prev, d)[1]]
         frac = lay.point_fractions()
         for k, foot in enumerate(CONTACT_NAMES):
             if foot in d.contacts:
@@ -275,9 +291,7 @@ class CycleNLP:
             if foot == "swing_foot" and d.clearance > 0:
                 mid = np.flatnonzero((frac >= 0.25) & (frac <= 0.75))
                 self._add(f"{name}: clearance", y[mid], d.clearance, np.inf)
-        K = np.asarray(self.robot.knee_matrix)
-        if len(K):
-            self._add(f"{name}: knees", ca.mtimes(ca.DM(K), v["z"][:n, :]), s.knee_min, np.inf)
+        self._knees(i, d, v, nxt)
         B = ca.DM(np.asarray(self.robot.joint_matrix))
         self._add(f"{name}: joint speeds", ca.mtimes(B.T, v["dz"][:n, :]),
                   -s.joint_speed_max, s.joint_speed_max)
@@ -291,11 +305,34 @@ class CycleNLP:
                 vel = fm.feet_velocity(v["z"][:, -1], v["dz"][:, -1])
                 self._add(f"{name}: touchdown moving down", vel[1, k], -np.inf,
                           -s.touchdown_speed_min)
+        elif d.guard == "knee_lock":
+            engaged, _ = edge_locks(d, nxt)
+            A = self.model.lock_rows(engaged)
+            self._add(f"{name}: knee-lock guard", ca.mtimes(ca.DM(A), v["z"][:, -1]), 0.0, 0.0)
+            self._add(f"{name}: knee closing", ca.mtimes(ca.DM(A), v["dz"][:, -1]), -np.inf,
+                      0.0)
         else:
             _, lifted = edge_feet(d, nxt)
             for foot in lifted:
                 j = d.contacts.index(foot)
                 self._add(f"{name}: lift-off guard", v["lam"][2 * j + 1, -1], 0.0, 0.0)
+
+    def _knees(self, i: int, d: DomainSpec, v: dict, nxt: DomainSpec) -> None:
+        """Free knees flexed at least knee_min at every point (a knee that locks at the
+        domain's end: but its last point, where the guard holds it at 0)."""
+        K = np.asarray(self.robot.knee_matrix)
+        if not len(K):
+            return
+        engaged, _ = edge_locks(d, nxt) if d.guard == "knee_lock" else ((), ())
+        names = ("stance_knee", "swing_knee") if len(K) == 2 else ()
+        for r in range(len(K)):
+            knee = names[r] if names else None
+            if knee in d.locks:
+                continue                                  # held at 0 by its lock
+            flex = ca.mtimes(ca.DM(K[r:r + 1]), v["z"][:self.robot.n, :])
+            if knee in engaged:
+                flex = flex[:, :-1]
+            self._add(f"{d.name}: knees", flex, self.spec.knee_min, np.inf)
 
     @property
     def period(self):
@@ -306,14 +343,22 @@ class CycleNLP:
         d, v, e = self.spec.domains[i], self.sym[i], self.edge_sym[i]
         z, dz = v["z"][:, -1], v["dz"][:, -1]
         if e is not None:
-            rows = self.model.contact_rows(self.impact_contacts(i))
+            contacts, locks = self.impact_set(i)
+            rows = self.model.contact_rows(contacts)
             D = self.model.mass_matrix(z)
-            J = self.model.contact_jacobian(z)[rows, :]
+            J = ca.vertcat(self.model.contact_jacobian(z)[rows, :],
+                           ca.DM(self.model.lock_rows(locks)))
             name = f"{d.name}: impact"
             self._add(name, ca.mtimes(D, e["dz_plus"] - dz) - ca.mtimes(J.T, e["impulse"]),
                       0.0, 0.0)
-            self._add(f"{name} stops the feet", ca.mtimes(J, e["dz_plus"]), 0.0, 0.0)
-            self._friction(f"{name} impulse", ca.reshape(e["impulse"], -1, 1), self.spec.friction)
+            self._add(f"{name} stops the feet and locked knees", ca.mtimes(J, e["dz_plus"]),
+                      0.0, 0.0)
+            self._friction(f"{name} impulse", ca.reshape(e["impulse"][:len(rows)], -1, 1),
+                           self.spec.friction)
+            engaged, _ = edge_locks(d, self.spec.domains[(i + 1) % len(self.spec.domains)])
+            for knee in engaged:             # a stop pushes against hyperextension
+                self._add(f"{name}: knee strike impulse",
+                          e["impulse"][len(rows) + locks.index(knee)], 0.0, np.inf)
             dz = e["dz_plus"]
         if d.relabel:
             z, dz = self.model.relabel(z, dz)
@@ -336,7 +381,8 @@ class CycleNLP:
         self._add("periodicity", ca.vertcat(z[keep] - z0[keep], dz - dz0), 0.0, 0.0)
         self._add("start at the origin", z0[n], 0.0, 0.0)
         self.stride = z[n] - z0[n]
-        self._add("speed", self.stride - self.p * self.period, 0.0, 0.0)
+        if s.speed is not None:
+            self._add("speed", self.stride - self.p * self.period, 0.0, 0.0)
         if s.step_length is not None:
             self._add("step length", self.stride, s.step_length, s.step_length)
         else:
@@ -361,6 +407,7 @@ class CycleNLP:
         None); the result, solved or not, with every constraint group's largest
         violation."""
         speed = self.spec.speed if speed is None else float(speed)
+        speed = 0.0 if speed is None else speed      # a free speed: the parameter is unused
         args = dict(x0=w0, p=speed, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
         solver = self.solver
         if multipliers is not None:

@@ -51,17 +51,25 @@ def summarize(nlp: CycleNLP, sol: CycleSolution, checks: dict, failures) -> dict
     stride = nlp.stride_of(sol.w)
     domains, edges, friction = [], [], 0.0
     for i, (d, v, e) in enumerate(zip(spec.domains, sol.values, sol.edges)):
-        forces = _force_numbers(v["lam"])
+        c = 2 * len(d.contacts)
+        forces = _force_numbers(v["lam"][:, :c])
         friction = max(friction, forces["friction_required"] or 0.0)
-        domains.append({"name": d.name, "contacts": list(d.contacts), "duration": v["T"],
-                        "fraction": v["T"] / period, "intervals": d.intervals, **forces})
+        locks = v["lam"][:, c:]
+        domains.append({"name": d.name, "contacts": list(d.contacts), "locks": list(d.locks),
+                        "duration": v["T"], "fraction": v["T"] / period,
+                        "intervals": d.intervals, **forces,
+                        "lock_torque_min": float(locks.min()) if locks.size else None,
+                        "lock_torque_max": float(locks.max()) if locks.size else None})
         nxt = spec.domains[(i + 1) % len(spec.domains)]
         edge = {"from": d.name, "to": nxt.name, "guard": d.guard, "reset": d.reset,
                 "relabel": d.relabel, "impulse": None}
         if e is not None:
-            imp = np.asarray(e["impulse"]).reshape(-1, 2)
+            feet, knees = nlp.impact_set(i)
+            imp = np.asarray(e["impulse"])[:2 * len(feet)].reshape(-1, 2)
             edge["impulse"] = {foot: {"tangential": float(a), "normal": float(b)}
-                               for foot, (a, b) in zip(nlp.impact_contacts(i), imp)}
+                               for foot, (a, b) in zip(feet, imp)}
+            edge["knee_impulse"] = {k: float(x) for k, x in
+                                    zip(knees, np.asarray(e["impulse"])[2 * len(feet):])}
             for a, b in imp:
                 if b > 0:
                     friction = max(friction, abs(a) / b)
@@ -103,44 +111,62 @@ def interpolated(fine: CycleNLP, coarse: CycleNLP, sol: CycleSolution) -> np.nda
     return fine.pack(domains, list(sol.edges))
 
 
+def cold_solve(nlp: CycleNLP, speed: float | None = None,
+               progress: Callable[[str], None] | None = None) -> CycleSolution:
+    """From the first guess: solved on a mesh of half the intervals first (cheaper, and
+    more often convergent from a crude guess), that solution interpolated onto the
+    problem's mesh and solved again; the half mesh's failure falls back to solving the
+    full mesh from the guess.  Iterations and time are the two solves' sums."""
+    from dataclasses import replace
+    spec = nlp.spec
+    half = replace(spec, domains=tuple(replace(d, intervals=max(4, d.intervals // 2))
+                                       for d in spec.domains))
+    coarse = nlp.coarse if getattr(nlp, "coarse", None) else CycleNLP(nlp.robot, half)
+    nlp.coarse = coarse                             # built once per NLP
+    first = coarse.solve(cycle_guess(coarse, speed), progress=progress, speed=speed)
+    w0 = interpolated(nlp, coarse, first) if first.solved else cycle_guess(nlp, speed)
+    sol = nlp.solve(w0, progress=progress, speed=speed)
+    if not sol.solved and first.solved:
+        sol = nlp.solve(cycle_guess(nlp, speed), progress=progress, speed=speed)
+    object.__setattr__(sol, "iterations", sol.iterations + first.iterations)
+    object.__setattr__(sol, "solve_time_s", sol.solve_time_s + first.solve_time_s)
+    return sol
+
+
 def solve_cycle(robot, spec, progress: Callable[[str], None] | None = None
                 ) -> tuple[CycleNLP, CycleResult]:
-    """Build the NLP of ``spec`` for ``robot``, solve it, verify it.  The first guess is
-    solved on a mesh of half the intervals first (cheaper, and more often convergent from
-    a crude guess), that solution interpolated onto the problem's mesh and solved again;
-    the half mesh's failure falls back to solving the full mesh from the guess."""
-    from dataclasses import replace
+    """Build the NLP of ``spec`` for ``robot``, solve it cold (:func:`cold_solve`) and
+    verify it."""
     nlp = CycleNLP(robot, spec)
     if progress:
         progress(f"{spec.name}: NLP built in {nlp.build_time_s:.2f} s "
                  f"({nlp.w.numel()} variables, {len(nlp.lbg)} constraints)")
-    half = replace(spec, domains=tuple(replace(d, intervals=max(4, d.intervals // 2))
-                                       for d in spec.domains))
-    coarse = CycleNLP(robot, half)
-    first = coarse.solve(cycle_guess(coarse), progress=progress)
-    w0 = interpolated(nlp, coarse, first) if first.solved else cycle_guess(nlp)
-    sol = nlp.solve(w0, progress=progress)
-    if not sol.solved and first.solved:
-        sol = nlp.solve(cycle_guess(nlp), progress=progress)
-    object.__setattr__(sol, "iterations", sol.iterations + first.iterations)
-    object.__setattr__(sol, "solve_time_s", sol.solve_time_s + first.solve_time_s)
-    return nlp, finish(nlp, sol)
+    return nlp, finish(nlp, cold_solve(nlp, progress=progress))
 
 
 def sweep_speeds(nlp: CycleNLP, speeds: Sequence[float], start: CycleSolution | None = None,
                  progress: Callable[[str], None] | None = None) -> list[CycleResult]:
-    """Solve at each speed in turn, warm-started (primal and dual) from the last solved
-    neighbour (the first from ``start`` or the first guess); one built NLP throughout."""
+    """Solve at each speed in turn on one built NLP, warm-started from the last solved
+    neighbour's primal point (the first from ``start``, or cold); a speed whose warm
+    start fails, or is not verified, is solved cold (:func:`cold_solve`) as well, and the
+    better of the two kept (verified first, then the lower objective).  Primal only: with Ipopt's
+    multipliers as well (``warm_start_init_point``) RABBIT's sweep from 1 m/s took 550 to
+    1000 iterations a speed and ended in worse optima (objective 3160 against 2248 at
+    1.5 m/s), the primal point alone 51 to 384."""
+    def _better(a: CycleResult, b: CycleResult) -> bool:
+        """Verified beats unverified beats failed; then the lower objective."""
+        rank = {"solved": 0, "verification_failed": 1, "failed": 2}
+        ka, kb = rank[a.summary["status"]], rank[b.summary["status"]]
+        return ka < kb or (ka == kb and a.solution.objective < b.solution.objective)
+
     out, warm = [], start
     for v in speeds:
         t0 = time.perf_counter()
-        if warm is None:
-            sol = nlp.solve(cycle_guess(nlp, v), speed=v)
-        else:
-            sol = nlp.solve(warm.w, warm.multipliers, speed=v)
-            if not sol.solved:                  # a cold start before giving the speed up
-                sol = nlp.solve(cycle_guess(nlp, v), speed=v)
-        res = finish(nlp, sol)
+        res = None if warm is None else finish(nlp, nlp.solve(warm.w, speed=v))
+        if res is None or res.summary["status"] != "solved":
+            cold = finish(nlp, cold_solve(nlp, v))
+            res = cold if res is None or _better(cold, res) else res
+        sol = res.solution
         out.append(res)
         if sol.solved:
             warm = sol

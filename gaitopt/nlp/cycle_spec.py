@@ -38,7 +38,11 @@ from gaitopt.core.errors import SpecError
 from gaitopt.core.tables import Table
 from gaitopt.model.floating import CONTACT_NAMES
 
-GUARDS = ("touchdown", "lift_off")
+GUARDS = ("touchdown", "lift_off", "knee_lock")
+#: The knees a domain may hold locked (McGeer's knee locks), stance knee first.
+LOCK_NAMES = ("stance_knee", "swing_knee")
+_SWAP = {"stance_foot": "swing_foot", "swing_foot": "stance_foot",
+         "stance_knee": "swing_knee", "swing_knee": "stance_knee"}
 RESETS = ("impact", "identity")
 SCHEMES = ("hermite_simpson", "trapezoidal")
 
@@ -50,6 +54,7 @@ class DomainSpec:
     Attributes:
         name: shown in results.
         contacts: the feet on the ground (names of :data:`CONTACT_NAMES`).
+        locks: the knees held straight (names of :data:`LOCK_NAMES`; McGeer's locks).
         intervals: mesh intervals of its collocation.
         duration: (min, max) of its free duration [s].
         min_fraction: its least share of the cycle's time (flight ≥ 0.25 of the stride).
@@ -59,6 +64,7 @@ class DomainSpec:
 
     name: str
     contacts: tuple[str, ...]
+    locks: tuple[str, ...]
     intervals: int
     duration: tuple[float, float]
     min_fraction: float
@@ -76,14 +82,18 @@ class CycleSpec:
         name, description, source: the problem and its file.
         robot: a preset name or model file (resolved against the file's folder).
         domains: the cycle, in order.
-        speed: average forward speed [m/s]; step_length: its step length [m] or None (free).
+        speed: average forward speed [m/s], or None (free: a passive walker's);
+            step_length: its step length [m] or None (free).
+        slope: the ground's slope [rad], positive downhill.
         friction: the friction coefficient the forces must stay inside (|F_t| ≤ μ F_n).
-        torque_max: |u| of every motor [N m]; joint_speed_max [rad/s].
+        torque_max: |u| of every motor [N m] (0: a passive walker); joint_speed_max
+            [rad/s].
         knee_min: least knee flexion [rad] (0: no hyperextension).
         touchdown_speed_min: a landing foot's least downward speed [m/s].
         scheme: collocation scheme of every domain.
         max_iter, tol: Ipopt's.
-        guess_swing: the first guess's leg spread [rad] either side of the vertical.
+        guess_swing: the first guess's leg spread [rad] either side of the vertical;
+            guess_period: its cycle time [s] (None: the stride over the speed).
         acceleration_weight: w_a of the objective's ∫ w_a |ẍ|² dt [N² m² s⁴].
         sweep_speeds: the speeds ``gaitopt sweep`` solves at, in order, each warm-started
             from the one before [m/s].
@@ -94,7 +104,7 @@ class CycleSpec:
     source: str
     robot: str
     domains: tuple[DomainSpec, ...]
-    speed: float
+    speed: float | None
     step_length: float | None
     friction: float
     torque_max: float
@@ -102,9 +112,11 @@ class CycleSpec:
     knee_min: float
     touchdown_speed_min: float
     scheme: str = "hermite_simpson"
+    slope: float = 0.0
     max_iter: int = 1000
     tol: float = 1e-8
     guess_swing: float = 0.25
+    guess_period: float | None = None
     sweep_speeds: tuple[float, ...] = ()
     acceleration_weight: float = 0.01
     extra: dict = field(default_factory=dict, compare=False)
@@ -113,11 +125,29 @@ class CycleSpec:
 def edge_feet(a: DomainSpec, b: DomainSpec) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """The feet that land and that lift on the edge from ``a`` to ``b``, in ``a``'s labels
     (a relabelling edge swaps the names of ``b``'s contacts back)."""
-    swap = {"stance_foot": "swing_foot", "swing_foot": "stance_foot"}
-    after = {swap[c] if a.relabel else c for c in b.contacts}
+    after = {_SWAP[c] if a.relabel else c for c in b.contacts}
     landed = tuple(c for c in CONTACT_NAMES if c in after and c not in a.contacts)
     lifted = tuple(c for c in CONTACT_NAMES if c in a.contacts and c not in after)
     return landed, lifted
+
+
+def edge_locks(a: DomainSpec, b: DomainSpec) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The knees that lock and that are released on the edge from ``a`` to ``b``, in
+    ``a``'s labels."""
+    after = {_SWAP[c] if a.relabel else c for c in b.locks}
+    engaged = tuple(c for c in LOCK_NAMES if c in after and c not in a.locks)
+    released = tuple(c for c in LOCK_NAMES if c in a.locks and c not in after)
+    return engaged, released
+
+
+def impact_set(a: DomainSpec, b: DomainSpec) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The contacts and locks that hold during the impact on the edge from ``a`` to ``b``,
+    in ``a``'s labels: the next domain's contacts, and every knee locked before or after
+    (legs are rigid through the impact; a knee released by the edge frees after it)."""
+    contacts = {_SWAP[c] if a.relabel else c for c in b.contacts}
+    locks = {_SWAP[c] if a.relabel else c for c in b.locks} | set(a.locks)
+    return (tuple(c for c in CONTACT_NAMES if c in contacts),
+            tuple(c for c in LOCK_NAMES if c in locks))
 
 
 def _domain(t: Table) -> DomainSpec:
@@ -130,8 +160,14 @@ def _domain(t: Table) -> DomainSpec:
     if len(dur) != 2 or not 0 < dur[0] < dur[1]:
         raise SpecError("expected [min, max] with 0 < min < max, in seconds",
                         key=t.key("duration"))
+    locks = t.data.get("locks", [])
+    if not isinstance(locks, list) or any(c not in LOCK_NAMES for c in locks) \
+            or len(set(locks)) != len(locks):
+        raise SpecError(f"expected a list of distinct knees from {list(LOCK_NAMES)}",
+                        key=t.key("locks"))
     return DomainSpec(
         name=t.string("name", required=True), contacts=tuple(contacts),
+        locks=tuple(c for c in LOCK_NAMES if c in locks),
         intervals=t.integer("intervals", 10, minimum=2, maximum=200),
         duration=(float(dur[0]), float(dur[1])),
         min_fraction=t.number("min_fraction", 0.0, minimum=0.0, maximum=0.9),
@@ -148,19 +184,23 @@ def _check_edges(domains: tuple[DomainSpec, ...], path: str) -> None:
     for i, a in enumerate(domains):
         b = domains[(i + 1) % len(domains)]
         landed, lifted = edge_feet(a, b)
+        engaged, released = edge_locks(a, b)
         key = f"{path}[{i}]"
         what = (f"from {a.name!r} {list(a.contacts)} to {b.name!r} {list(b.contacts)}"
                 f"{' (relabelled)' if a.relabel else ''}: lands {list(landed)}, lifts "
-                f"{list(lifted)}")
+                f"{list(lifted)}, locks {list(engaged)}")
         if a.guard == "touchdown" and not landed:
             raise SpecError(f"guard 'touchdown' needs a foot that lands; {what}",
                             key=key + ".guard")
-        if a.guard == "lift_off" and (not lifted or landed):
+        if a.guard == "lift_off" and (not lifted or landed or engaged):
             raise SpecError(f"guard 'lift_off' needs a foot that lifts and none that "
-                            f"lands; {what}", key=key + ".guard")
-        if (a.reset == "impact") != bool(landed):
-            raise SpecError(f"reset must be 'impact' exactly when a foot lands; {what}",
-                            key=key + ".reset")
+                            f"lands or locks; {what}", key=key + ".guard")
+        if a.guard == "knee_lock" and (not engaged or landed or lifted):
+            raise SpecError(f"guard 'knee_lock' needs a knee that locks and no foot that "
+                            f"lands or lifts; {what}", key=key + ".guard")
+        if (a.reset == "impact") != bool(landed or engaged):
+            raise SpecError(f"reset must be 'impact' exactly when a foot lands or a knee "
+                            f"locks; {what}", key=key + ".reset")
         if not a.contacts and not b.contacts:
             raise SpecError(f"two flight domains in a row; {what}", key=key + ".contacts")
 
@@ -177,11 +217,11 @@ def parse_cycle(data: Mapping[str, Any], source: str) -> CycleSpec:
     c = top.sub("cycle", ("domain", "speed", "step_length", "friction", "torque_max",
                           "joint_speed_max", "knee_min", "touchdown_speed_min", "scheme",
                           "max_iter", "tol", "guess_swing", "sweep_speeds",
-                          "acceleration_weight"))
+                          "acceleration_weight", "slope", "guess_period"))
     raw = c.data.get("domain")
     if not isinstance(raw, list) or len(raw) < 2:
         raise SpecError("expected two or more [[cycle.domain]] tables", key="cycle.domain")
-    keys = ("name", "contacts", "intervals", "duration", "min_fraction", "clearance", "guard",
+    keys = ("name", "contacts", "locks", "intervals", "duration", "min_fraction", "clearance", "guard",
             "reset", "relabel")
     domains = tuple(_domain(Table(d, f"cycle.domain[{i}]", keys)) for i, d in enumerate(raw))
     _check_edges(domains, "cycle.domain")
@@ -191,10 +231,11 @@ def parse_cycle(data: Mapping[str, Any], source: str) -> CycleSpec:
     return CycleSpec(
         name=prob.string("name", required=True), description=prob.string("description", ""),
         source=source, robot=robot, domains=domains,
-        speed=c.number("speed", required=True, positive=True, maximum=10.0),
+        speed=c.number("speed", None, positive=True, maximum=10.0),
+        slope=c.number("slope", 0.0, minimum=-0.3, maximum=0.3),
         step_length=c.number("step_length", None, positive=True, maximum=3.0),
         friction=c.number("friction", 0.8, positive=True, maximum=5.0),
-        torque_max=c.number("torque_max", 150.0, positive=True),
+        torque_max=c.number("torque_max", 150.0, minimum=0.0),
         joint_speed_max=c.number("joint_speed_max", 20.0, positive=True),
         knee_min=c.number("knee_min", 0.0, minimum=-0.5, maximum=1.0),
         touchdown_speed_min=c.number("touchdown_speed_min", 0.05, minimum=0.0),
@@ -202,6 +243,7 @@ def parse_cycle(data: Mapping[str, Any], source: str) -> CycleSpec:
         max_iter=c.integer("max_iter", 1000, minimum=1, maximum=100000),
         tol=c.number("tol", 1e-8, positive=True, maximum=1e-2),
         guess_swing=c.number("guess_swing", 0.25, positive=True, maximum=1.0),
+        guess_period=c.number("guess_period", None, positive=True, maximum=10.0),
         acceleration_weight=c.number("acceleration_weight", 0.01, minimum=0.0),
         sweep_speeds=c.numbers("sweep_speeds", (), positive=True) if c.has("sweep_speeds")
         else ())

@@ -17,7 +17,9 @@ None of them reuses the NLP's constraint expressions:
   inside the cone, the new contacts at rest after it;
 * **guards**: a landing foot on the ground and moving down at the end of its domain, a
   lifting foot's force zero there;
-* the feet off the ground above it between the points, the knees not hyperextended.
+* the feet off the ground above it between the points, the free knees not
+  hyperextended, the locked ones held (their flexion's drift), a knee strike's impulse
+  pushing against hyperextension and the knee closing onto its stop.
 
 Tolerances (module constants) are stated with each number in ``summary.json``.
 """
@@ -27,7 +29,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from gaitopt.model.floating import CONTACT_NAMES
-from gaitopt.nlp.cycle_spec import edge_feet
+from gaitopt.nlp.cycle_spec import edge_feet, edge_locks
 
 #: |contact height| and slip allowed between the points [m].
 CONTACT_TOL = 1e-4
@@ -55,7 +57,7 @@ def _replay(nlp, i: int, v: dict) -> tuple[float, float]:
     gap, the check) and from the domain's start to its end (open loop, an unstable
     walker's error grows: reported, not checked)."""
     d, lay, fm = nlp.spec.domains[i], nlp.layouts[i], nlp.model
-    fd = fm.forward_dynamics(d.contacts)
+    fd = fm.forward_dynamics(d.contacts, d.locks)
     t_pts = v["T"] * lay.point_fractions()
     nf = fm.nf
     nodes = [lay.node_index(k) for k in range(lay.n_intervals + 1)]
@@ -140,13 +142,26 @@ def _edge(nlp, i: int, v: dict, e: dict | None, out: dict) -> None:
         k = CONTACT_NAMES.index(foot)
         out["guard_error"] = max(out["guard_error"], abs(float(feet[1, k])))
         out["touchdown_speed_min"] = min(out["touchdown_speed_min"], -float(vel[1, k]))
-    for foot in lifted:
+    for foot in lifted if d.guard == "lift_off" else ():     # (an impact lifts the rest)
         c = d.contacts.index(foot)
         out["guard_error"] = max(out["guard_error"], abs(float(v["lam"][-1, 2 * c + 1])))
+    if d.guard == "knee_lock":
+        A = fm.lock_rows(edge_locks(d, nxt)[0])
+        out["guard_error"] = max(out["guard_error"], float(np.abs(A @ z).max()))
+        out["knee_closing_rate_min"] = min(out["knee_closing_rate_min"],
+                                           -float((A @ dz).max()))
     if e is None:
         return
-    contacts = nlp.impact_contacts(i)
-    dzp, Lam = (np.array(a).ravel() for a in fm.impact(contacts)(z, dz))
+    contacts, locks = nlp.impact_set(i)
+    dzp, Lam = (np.array(a).ravel() for a in fm.impact(contacts, locks)(z, dz))
+    engaged, _ = edge_locks(d, nxt)
+    for knee in engaged:                      # the knee's stop pushes: impulse ≥ 0
+        out["knee_strike_impulse_min"] = min(out["knee_strike_impulse_min"],
+                                             float(Lam[2 * len(contacts) + locks.index(knee)]))
+    if locks:
+        A = fm.lock_rows(locks)
+        out["impact_contact_speed"] = max(out["impact_contact_speed"],
+                                          float(np.abs(A @ dzp).max()))
     out["impact_error"] = max(out["impact_error"], float(np.abs(dzp - e["dz_plus"]).max()))
     after = np.array(fm.feet_velocity(z, dzp))
     for c, foot in enumerate(contacts):
@@ -172,6 +187,8 @@ def verify_cycle(nlp, sol) -> tuple[dict, list[str]]:
            "friction_ratio_max": 0.0, "free_foot_min_height": np.inf, "guard_error": 0.0,
            "touchdown_speed_min": np.inf, "impact_error": 0.0, "impact_contact_speed": 0.0,
            "impulse_normal_min": np.inf, "impulse_friction_ratio": 0.0, "knee_min": np.inf,
+           "locked_knee_drift": 0.0, "knee_strike_impulse_min": np.inf,
+           "knee_closing_rate_min": np.inf,
            "impact_failures": []}
     K = np.asarray(nlp.robot.knee_matrix)
     for i, (d, v, e) in enumerate(zip(nlp.spec.domains, sol.values, sol.edges)):
@@ -187,7 +204,15 @@ def verify_cycle(nlp, sol) -> tuple[dict, list[str]]:
         _contacts(nlp, i, v, f, out)
         _edge(nlp, i, v, e, out)
         if len(K):
-            out["knee_min"] = min(out["knee_min"], float((f["z"][:, :nlp.robot.n] @ K.T).min()))
+            flex = f["z"][:, :nlp.robot.n] @ K.T
+            free = [r for r, knee in enumerate(("stance_knee", "swing_knee")[:len(K)])
+                    if knee not in d.locks] if len(K) == 2 else list(range(len(K)))
+            if free:
+                out["knee_min"] = min(out["knee_min"], float(flex[:, free].min()))
+            if d.locks:
+                A = nlp.model.lock_rows(d.locks)
+                out["locked_knee_drift"] = max(out["locked_knee_drift"],
+                                               float(np.abs(f["z"] @ A.T).max()))
     fails = list(out.pop("impact_failures"))
     s, mu = nlp.spec, nlp.spec.friction
     # a landing foot moves down at least as fast as the problem asks; a problem that lets
@@ -211,7 +236,11 @@ def verify_cycle(nlp, sol) -> tuple[dict, list[str]]:
                if s.touchdown_speed_min > 0 else out["impulse_normal_min"] >= -GUARD_TOL,
                0.0 if s.touchdown_speed_min > 0 else -GUARD_TOL),
               ("impulse_friction_ratio", out["impulse_friction_ratio"] <= mu + 1e-6, mu),
-              ("knee_min", out["knee_min"] >= s.knee_min - 1e-3, s.knee_min - 1e-3)]
+              ("knee_min", out["knee_min"] >= s.knee_min - 1e-3, s.knee_min - 1e-3),
+              ("locked_knee_drift", out["locked_knee_drift"] <= CONTACT_TOL, CONTACT_TOL),
+              ("knee_strike_impulse_min", out["knee_strike_impulse_min"] >= -GUARD_TOL,
+               -GUARD_TOL),
+              ("knee_closing_rate_min", out["knee_closing_rate_min"] >= -1e-9, 0.0)]
     for key, ok, tol in checks:
         if not ok:
             fails.append(f"{key} = {out[key]:.3g} (allowed: {tol:g})")

@@ -6,7 +6,7 @@ comparison; the constant-energy NLP at the fast speed; a speed sweep of periodic
 the benchmark and control-reference periodic gaits; both controllers x the three
 uncertainty cases on the thesis-style and on the periodic reference (§5.3); whether sliding
 mode is more robust than computed torque; the closed loops' orbital stability; robustness as statistics (Monte Carlo); hybrid zero dynamics (RABBIT, no ankle
-torque); an animated
+torque); passive walkers; gaits of several domains (running, double support); an animated
 walk.  Any subset runs alone (``--only``): a stage that needs another's result computes
 just that result.  Every stage's failure is recorded in the report, never raised.
 """
@@ -22,6 +22,7 @@ from gaitopt.app.reproduce.constant_energy import constant_energy_stage
 from gaitopt.app.reproduce.context import ReproduceContext, repo_dir
 from gaitopt.app.reproduce.control import control_stage, walk_stage
 from gaitopt.app.reproduce.design import design_stage
+from gaitopt.app.reproduce.domains import domains_stage
 from gaitopt.app.reproduce.periodic import periodic_stage, sweep_stage
 from gaitopt.app.reproduce.hzd import hzd_stage
 from gaitopt.app.reproduce.passive import passive_stage
@@ -43,6 +44,7 @@ STAGES: tuple[tuple[str, str, Callable[[ReproduceContext], None]], ...] = (
     ("hzd", "hybrid zero dynamics: RABBIT and the thesis robot without ankle torque",
      hzd_stage),
     ("passive", "passive limit cycles: compass gait, simplest walker, kneed walker", passive_stage),
+    ("domains", "gaits of several domains: running, double support", domains_stage),
     ("walk", "animating the controlled walk", walk_stage),
 )
 SECTIONS = tuple(name for name, _, _ in STAGES)

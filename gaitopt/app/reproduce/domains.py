@@ -1,0 +1,103 @@
+"""Stage ``domains``: gaits of several domains — RABBIT running across speeds (flight,
+touchdown impacts, lift-off at zero normal force), the thesis robot running, and walking
+with double support — from the multi-domain NLP, each solution checked by its own replay
+and physics.  Quick mode: RABBIT at 1.5 m/s and the thesis robot's double support."""
+from __future__ import annotations
+
+from gaitopt.app.cycle import load_cycle, run_cycle, run_cycle_sweep
+from gaitopt.app.reproduce.context import ReproduceContext
+from gaitopt.core.errors import SolverError
+
+#: The running requirements the issue quotes from Chevallereau, Westervelt and Grizzle
+#: (IJRR 2005): speeds 0.5 to 2.75 m/s, flight at least 25 % of the stride, a required
+#: friction coefficient below 2/3.  The paper's own per-speed table could not be read
+#: here, so these are what the gaits are held to, not numbers compared digit by digit.
+PAPER = {"speeds": (0.5, 2.75), "flight_fraction_min": 0.25, "friction_max": 2 / 3}
+
+
+def _gait_row(name: str, s: dict) -> list:
+    return [name, s["status"], f"{s['speed']:.3f}", f"{s['stride_length']:.4f}",
+            f"{s['period']:.4f}", f"{s['flight_fraction']:.1%}",
+            f"{s['double_support_fraction']:.1%}", f"{s['friction_required']:.3f}",
+            f"{max(d['normal_force_max'] or 0 for d in s['domains']):.0f}",
+            f"{s['solve_time_s']:.2f}"]
+
+
+def domains_stage(ctx: ReproduceContext) -> None:
+    rep = ctx.report
+    rep.heading("Gaits with several domains: running with a flight phase, walking with "
+                "double support")
+    names = (["rabbit-run", "thesis-walk-double-support"] if ctx.quick else
+             ["rabbit-run", "thesis-run", "thesis-walk-double-support",
+              "rabbit-walk-double-support"])
+    rows, result = [], {}
+    for name in names:
+        spec = load_cycle(ctx.problems / f"{name}.toml")
+        folder = ctx.out / "domains" / name
+        folder.mkdir(parents=True)
+        try:
+            s = run_cycle(spec, folder)
+        except SolverError as exc:
+            rows.append([name, "failed", str(exc)[:80]] + [""] * 7)
+            continue
+        result[name] = {k: s[k] for k in ("status", "speed", "stride_length", "period",
+                                          "flight_fraction", "double_support_fraction",
+                                          "friction_required", "solve_time_s",
+                                          "verification_failures")}
+        rows.append(_gait_row(name, s))
+    rep.para("Each gait is a cycle of domains (`problems/README.md`, kind `cycle`) on the "
+             "floating-base model (the robot's coordinates and its stance foot's position; "
+             "the thesis's 7-DOF flight model for the five-link robot): the contact forces "
+             "are unilateral inside the friction cone, the lift-off happens when a foot's "
+             "normal force reaches zero, every touchdown is a plastic impact with positive "
+             "normal impulse, and periodicity runs through the last impact and the "
+             "support exchange. *solved* means Ipopt converged and every independent check "
+             "passed (each mesh interval replayed by DOP853 through the explicit "
+             "constrained dynamics to 1e-3, the flight's centre of mass on a parabola, its "
+             "angular momentum constant, the feet on the ground still, the impacts "
+             "recomputed).")
+    rep.table(["problem", "status", "speed [m/s]", "stride [m]", "period [s]", "flight",
+               "double support", "friction needed", "peak normal force [N]", "solve [s]"],
+              rows)
+    if "rabbit-run" in result:
+        rep.figure("domains/rabbit-run/phases.png",
+                   "RABBIT running at 1.5 m/s: the domains, the ground reaction, the feet")
+        rep.figure("domains/rabbit-run/stick.png", "One running cycle (stance, flight)")
+        rep.para("The animation: `domains/rabbit-run/cycle.gif`.")
+    if "thesis-walk-double-support" in result:
+        rep.figure("domains/thesis-walk-double-support/phases.png",
+                   "The thesis robot walking with double support")
+    if not ctx.quick:
+        _sweep(ctx, result)
+    ctx.summary["domains"] = result
+
+
+def _sweep(ctx: ReproduceContext, result: dict) -> None:
+    rep = ctx.report
+    spec = load_cycle(ctx.problems / "rabbit-run-sweep.toml")
+    folder = ctx.out / "domains" / "rabbit-run-sweep"
+    folder.mkdir(parents=True)
+    s = run_cycle_sweep(spec, folder)
+    rows = []
+    for r in s["rows"]:
+        ok = r["status"] == "solved"
+        rows.append([f"{r['speed_target']:.2f}", r["status"],
+                     f"{r['stride_length']:.4f}" if ok else "", f"{r['period']:.4f}" if ok else "",
+                     f"{r['flight_fraction']:.1%}" if ok else "",
+                     f"{r['friction_required']:.3f}" if ok else "",
+                     "yes" if ok and r["flight_fraction"] >= PAPER["flight_fraction_min"] - 1e-6
+                     and r["friction_required"] < PAPER["friction_max"] else "no",
+                     r["iterations"], f"{r['solve_time_s']:.2f}"])
+    result["rabbit-run-sweep"] = {"solved": s["solved"], "speeds": s["speeds"],
+                                  "rows": s["rows"]}
+    rep.para(f"RABBIT (torso 17 kg) running from {PAPER['speeds'][0]} to "
+             f"{PAPER['speeds'][1]} m/s, each speed warm-started from the one before (a "
+             "speed whose warm start fails the checks is solved cold as well and the better "
+             f"kept): {s['solved']} of {s['speeds']} speeds solved and verified. Chevallereau, "
+             "Westervelt and Grizzle (IJRR 2005) ask for flight at least 25 % of the stride "
+             "and a required friction coefficient below 2/3 over this range; the last "
+             "columns hold every gait to that. Their table of gaits per speed could not be "
+             "read here, so it is not compared number by number.")
+    rep.table(["speed [m/s]", "status", "stride [m]", "period [s]", "flight",
+               "friction needed", "meets 25 % / 2/3", "iterations", "solve [s]"], rows)
+    rep.figure("domains/rabbit-run-sweep/sweep.png", "RABBIT's running gaits against speed")
