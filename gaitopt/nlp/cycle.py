@@ -36,13 +36,12 @@ import casadi as ca
 import numpy as np
 
 from gaitopt.model.floating import CONTACT_NAMES, FloatingModel
-from gaitopt.nlp.collocation import CollocationLayout
+from gaitopt.nlp.cycle_layout import CycleLayout
 from gaitopt.nlp.cycle_spec import CycleSpec, DomainSpec, edge_feet, edge_locks, impact_set
 from gaitopt.nlp.pointwise import blockwise_derivatives, point_functions
 
 #: Ipopt statuses taken as solved.
 SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-_DOMAIN_KEYS = ("T", "z", "dz", "ddz", "u", "lam")
 
 
 def _impulses(contacts: tuple[str, ...], locks: tuple[str, ...]) -> int:
@@ -83,8 +82,7 @@ class CycleSolution:
 class CycleNLP:
     """The NLP of a :class:`CycleSpec` for one robot, built once (solve it many times).
 
-    Decision vector: the durations T_d, the impact edges' ż⁺ and Λ, then each domain's
-    points, each point's variables (z, ż, z̈, u, λ) contiguous; the nonlinear functions of
+    Decision vector: :mod:`gaitopt.nlp.cycle_layout`; the nonlinear functions of
     one point (the dynamics' residual, the contacts' acceleration, the feet) are one SX
     Function per domain, whose derivatives are assembled point by point
     (:func:`~gaitopt.nlp.pointwise.blockwise_derivatives`)."""
@@ -94,41 +92,22 @@ class CycleNLP:
         self.robot, self.spec = robot, spec
         self.model = fm = FloatingModel(robot)
         self.nf, self.m = fm.nf, robot.input_matrix.shape[1]
-        self.layouts = tuple(CollocationLayout(d.intervals, spec.scheme,
-                                               n_coordinates=fm.nf) for d in spec.domains)
-        nD = len(spec.domains)
-        sizes = [_impulses(*self.impact_set(i)) if d.reset == "impact" else None
-                 for i, d in enumerate(spec.domains)]
-        self.n_point = [3 * self.nf + self.m + _impulses(d.contacts, d.locks)
-                        for d in spec.domains]
-        n_w = nD + sum(self.nf + c for c in sizes if c is not None) + sum(
-            k * lay.n_points for k, lay in zip(self.n_point, self.layouts))
-        self.w = w = ca.MX.sym("w", n_w)
-        pos, self.edge_sym = nD, []
-        for c in sizes:
-            if c is None:
-                self.edge_sym.append(None)
-                continue
-            self.edge_sym.append({"dz_plus": w[pos:pos + self.nf],
-                                  "impulse": w[pos + self.nf:pos + self.nf + c]})
-            pos += self.nf + c
-        self.offsets, self.sym, self.point_fns, self.Y = [], [], [], []
+        self.layout = lay = CycleLayout(spec, fm.nf, self.m, [
+            _impulses(*self.impact_set(i)) if d.reset == "impact" else None
+            for i, d in enumerate(spec.domains)], [_impulses(d.contacts, d.locks)
+                                                   for d in spec.domains])
+        self.layouts, self.n_point, self.offsets = lay.meshes, lay.n_point, lay.offsets
+        self.w = w = ca.MX.sym("w", lay.n_w)
+        self.edge_sym, self.sym = lay.edge_blocks(w), lay.domain_blocks(w)
+        self.point_fns, self.Y = [], []
         for i, d in enumerate(spec.domains):
-            M, k = self.layouts[i].n_points, self.n_point[i]
-            V = ca.reshape(w[pos:pos + k * M], k, M)
-            self.offsets.append(pos)
-            pos += k * M
-            nf = self.nf
-            self.sym.append({"T": w[i], "z": V[:nf, :], "dz": V[nf:2 * nf, :],
-                             "ddz": V[2 * nf:3 * nf, :], "u": V[3 * nf:3 * nf + self.m, :],
-                             "lam": V[3 * nf + self.m:, :]})
             point = self._point_function(i, d)
             self.point_fns.append(point_functions(point))
-            self.Y.append(ca.MX.sym(f"Y{i}", point.size1_out(0), M))
+            self.Y.append(ca.MX.sym(f"Y{i}", point.size1_out(0), lay.meshes[i].n_points))
         self.groups: list[tuple[str, ca.MX, np.ndarray, np.ndarray]] = []
         self.p = ca.MX.sym("speed")            # a parameter: a sweep re-solves, never rebuilds
-        self.lbw, self.ubw = self._variable_bounds()
-        for i in range(nD):
+        self.lbw, self.ubw = lay.bounds(robot)
+        for i in range(len(spec.domains)):
             self._domain_constraints(i)
             self._edge_constraints(i)
         self._cycle_constraints()
@@ -184,62 +163,12 @@ class CycleNLP:
         return self.impact_set(i)[0]
 
     def pack(self, domains: list[dict], edges: list[dict | None]) -> np.ndarray:
-        """w from per-domain dicts (T, and z, dz, ddz, u, lam as (M, k) arrays) and per-edge
-        dicts (dz_plus, impulse; None for identity edges)."""
-        parts = [np.array([float(v["T"]) for v in domains])]
-        for e in edges:
-            if e is not None:
-                parts += [np.asarray(e["dz_plus"], float), np.asarray(e["impulse"], float)]
-        for v in domains:
-            pts = np.concatenate([np.asarray(v[k], float).reshape(len(v["z"]), -1)
-                                  for k in _DOMAIN_KEYS[1:]], axis=1)
-            parts.append(pts.ravel())
-        return np.concatenate(parts)
+        """w from per-domain and per-edge dicts (:meth:`CycleLayout.pack`)."""
+        return self.layout.pack(domains, edges)
 
     def unpack(self, w: np.ndarray) -> tuple[list[dict], list[dict | None]]:
         """The inverse of :meth:`pack`."""
-        w, nf, m = np.asarray(w, float).ravel(), self.nf, self.m
-        edges, pos = [], len(self.spec.domains)
-        for e in self.edge_sym:
-            if e is None:
-                edges.append(None)
-                continue
-            c = e["impulse"].numel()
-            edges.append({"dz_plus": w[pos:pos + nf], "impulse": w[pos + nf:pos + nf + c]})
-            pos += nf + c
-        domains = []
-        for i, (o, k) in enumerate(zip(self.offsets, self.n_point)):
-            P = w[o:o + k * self.layouts[i].n_points].reshape(-1, k)
-            domains.append({"T": float(w[i]), "z": P[:, :nf], "dz": P[:, nf:2 * nf],
-                            "ddz": P[:, 2 * nf:3 * nf], "u": P[:, 3 * nf:3 * nf + m],
-                            "lam": P[:, 3 * nf + m:]})
-        return domains, edges
-
-    def _variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Boxes of w: the durations, the edges' velocities and impulses, and per point
-        z, ż, z̈, u (|u| ≤ u_max; an ankle motor zero while the stance foot is in the air)
-        and λ."""
-        s, n, nf = self.spec, self.robot.n, self.nf
-        lo = [np.array([d.duration[0] for d in s.domains])]
-        hi = [np.array([d.duration[1] for d in s.domains])]
-        for e in self.edge_sym:
-            if e is not None:
-                lo += [np.full(nf, -30.0), np.full(e["impulse"].numel(), -1e3)]
-                hi += [np.full(nf, 30.0), np.full(e["impulse"].numel(), 1e3)]
-        for i, d in enumerate(s.domains):
-            umax = np.full(self.m, s.torque_max)
-            umin = -umax
-            if self.robot.actuated[0] and "stance_foot" not in d.contacts:
-                umin[0] = umax[0] = 0.0             # the ankle pushes on nothing in the air
-            c = _impulses(d.contacts, d.locks)
-            plo = np.r_[np.full(n, -np.pi), -10.0, -1.0, np.full(nf, -30.0),
-                        np.full(nf, -1e3), umin, np.full(c, -1e4)]
-            phi = np.r_[np.full(n, np.pi), 10.0, 3.0, np.full(nf, 30.0), np.full(nf, 1e3),
-                        umax, np.full(c, 1e4)]
-            M = self.layouts[i].n_points
-            lo.append(np.tile(plo, M))
-            hi.append(np.tile(phi, M))
-        return np.concatenate(lo), np.concatenate(hi)
+        return self.layout.unpack(w)
 
     # ---------------------------------------------------------- constraints
     def _add(self, name: str, expr, lb, ub) -> None:

@@ -45,6 +45,12 @@ class ReproduceContext:
     periodic: Gait | None = None
     _periodic_done: bool = field(default=False, repr=False)
 
+    def folder(self, section: str, name: str) -> Path:
+        """A new folder for one result of a section, ``out/section/name``."""
+        path = self.out / section / name
+        path.mkdir(parents=True)
+        return path
+
     @property
     def problems(self) -> Path:
         return repo_dir("problems")

@@ -33,8 +33,7 @@ def domains_stage(ctx: ReproduceContext) -> None:
     rows, result = [], {}
     for name in names:
         spec = load_cycle(ctx.problems / f"{name}.toml")
-        folder = ctx.out / "domains" / name
-        folder.mkdir(parents=True)
+        folder = ctx.folder("domains", name)
         try:
             s = run_cycle(spec, folder)
         except SolverError as exc:
@@ -68,15 +67,51 @@ def domains_stage(ctx: ReproduceContext) -> None:
         rep.figure("domains/thesis-walk-double-support/phases.png",
                    "The thesis robot walking with double support")
     if not ctx.quick:
+        _kneed(ctx, result)
         _sweep(ctx, result)
     ctx.summary["domains"] = result
+
+
+def _kneed(ctx: ReproduceContext, result: dict) -> None:
+    """The passive kneed walker as two domains (knee locks), its cycle started in the
+    closed loop's step map (the knee-lock phases of `limit-cycle`)."""
+    from gaitopt.app.passive import load_passive_problem, step_map
+    import numpy as np
+    spec = load_cycle(ctx.problems / "kneed-walker-cycle.toml")
+    folder = ctx.folder("domains", "kneed-walker-cycle")
+    try:
+        s = run_cycle(spec, folder)
+    except SolverError as exc:
+        ctx.report.para(f"The kneed walker as two domains: no cycle ({exc}).")
+        return
+    data = np.load(folder / "cycle.npz")
+    prob = load_passive_problem(ctx.problems / "kneed-walker-passive.toml")
+    P = step_map(prob.robot, prob.slope, prob.step_height)
+    n = prob.robot.n
+    x = P.to_section(np.r_[data["d0_z"][0][:n], data["d0_dz"][0][:n]])
+    try:
+        x1, T, J = P.step(x, jacobian=True)
+        rho = float(np.abs(np.linalg.eigvals(J)).max())
+        check = (f"started in the closed loop's step map (its knee-lock phases, RK4 and "
+                 f"located events), the walker returns to within {np.abs(x1 - x).max():.1e} "
+                 f"of it after {T:.6f} s (the NLP's step: {s['period']:.6f} s); that map's "
+                 f"multipliers give spectral radius {rho:.3f}, "
+                 + ("a stable cycle." if rho < 1 else "an unstable cycle (the stable one is "
+                    "`limit-cycle kneed-walker-passive`'s)."))
+    except SolverError as exc:
+        check = f"the step map from it fails: {exc}."
+    result["kneed-walker-cycle"] = {"status": s["status"], "period": s["period"],
+                                    "stride_length": s["stride_length"]}
+    ctx.report.para(f"McGeer's kneed walker (passive, zero torque) as a cycle of two domains "
+                    f"with knee locks — the swing knee free until its knee strike, both knees "
+                    f"locked until the heel strike: {s['status']}, step {s['period']:.6f} s, "
+                    f"{s['stride_length']:.5f} m; " + check)
 
 
 def _sweep(ctx: ReproduceContext, result: dict) -> None:
     rep = ctx.report
     spec = load_cycle(ctx.problems / "rabbit-run-sweep.toml")
-    folder = ctx.out / "domains" / "rabbit-run-sweep"
-    folder.mkdir(parents=True)
+    folder = ctx.folder("domains", "rabbit-run-sweep")
     s = run_cycle_sweep(spec, folder)
     rows = []
     for r in s["rows"]:

@@ -24,8 +24,7 @@ def passive_stage(ctx: ReproduceContext) -> None:
     for name in ("compass-gait", "compass-gait-stairs", "simplest-walker",
                  "kneed-walker-passive"):
         prob = load_passive_problem(ctx.problems / f"{name}.toml")
-        folder = ctx.out / "passive" / name
-        folder.mkdir(parents=True)
+        folder = ctx.folder("passive", name)
         try:
             s = run_limit_cycle(prob, folder)
         except SolverError as exc:
