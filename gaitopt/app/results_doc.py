@@ -183,6 +183,31 @@ def _passive(s: dict) -> list[str]:
           _f(r.get("spectral_radius"), ".3f"), _f(r.get("stable"))] for name, r in p.items()])
 
 
+def _domains(s: dict) -> list[str]:
+    d = s.get("domains") or {}
+    gaits = [[name, r.get("status", "–"), _f(r.get("speed"), ".3f"),
+              _f(r.get("stride_length"), ".4f"), _f(r.get("period"), ".4f"),
+              _f(r.get("flight_fraction"), ".3f"), _f(r.get("double_support_fraction"), ".3f"),
+              _f(r.get("friction_required"), ".3f"), _f(r.get("solve_time_s"), ".2f")]
+             for name, r in d.items() if "flight_fraction" in r]
+    lines = ["## Gaits with several domains", ""] + _table(
+        ["problem", "status", "speed [m/s]", "stride [m]", "period [s]", "flight",
+         "double support", "friction needed", "solve [s]"], gaits)
+    sweep = d.get("rabbit-run-sweep")
+    if sweep:
+        lines += [f"RABBIT running sweep: {sweep['solved']} of {sweep['speeds']} speeds solved "
+                  "and verified.", ""] + _table(
+            ["speed [m/s]", "status", "stride [m]", "flight", "friction needed", "iterations"],
+            [[_f(r["speed_target"], ".2f"), r["status"], _f(r["stride_length"], ".4f"),
+              _f(r["flight_fraction"], ".3f"), _f(r["friction_required"], ".3f"),
+              str(r["iterations"])] for r in sweep["rows"]])
+    k = d.get("kneed-walker-cycle")
+    if k:
+        lines += [f"The passive kneed walker as two domains (knee locks): {k['status']}, step "
+                  f"{_f(k['period'], '.6f')} s, {_f(k['stride_length'], '.5f')} m.", ""]
+    return lines
+
+
 def _speed(bench: dict) -> list[str]:
     m = bench.get("machine", {})
     lines = ["## Speed (`gaitopt bench`)", "",
@@ -200,7 +225,7 @@ def _speed(bench: dict) -> list[str]:
 SECTIONS: list[tuple[str, Callable[[dict], list[str]]]] = [
     ("design", _design), ("constant_energy", _constant_energy), ("walk-0.4m", _periodic),
     ("control_periodic_reference", _control), ("smc_vs_ctc", _fair),
-    ("stability", _stability), ("hzd", _hzd), ("passive", _passive)]
+    ("stability", _stability), ("hzd", _hzd), ("passive", _passive), ("domains", _domains)]
 
 
 def render(summary: dict, bench: dict | None = None, source: str = "results") -> str:

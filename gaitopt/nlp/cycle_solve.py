@@ -20,7 +20,7 @@ import numpy as np
 
 from gaitopt.nlp.cycle import CycleNLP, CycleSolution
 from gaitopt.nlp.cycle_guess import cycle_guess
-from gaitopt.nlp.cycle_verify import verify_cycle
+from gaitopt.nlp.cycle_verify import IMPULSE_FLOOR, verify_cycle
 
 
 @dataclass(frozen=True)
@@ -71,7 +71,7 @@ def summarize(nlp: CycleNLP, sol: CycleSolution, checks: dict, failures) -> dict
             edge["knee_impulse"] = {k: float(x) for k, x in
                                     zip(knees, np.asarray(e["impulse"])[2 * len(feet):])}
             for a, b in imp:
-                if b > 0:
+                if b > IMPULSE_FLOOR * nlp.model.total_mass:      # (a soft landing: none)
                     friction = max(friction, abs(a) / b)
         edges.append(edge)
     frac = lambda k: sum(x["fraction"] for x in domains if len(x["contacts"]) == k)

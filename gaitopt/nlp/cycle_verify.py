@@ -40,6 +40,9 @@ REPLAY_TOL = 1e-3
 #: the flight parabola's residual [m] and the momentum's spread (relative to
 #: :func:`momentum_scale`) allowed.
 FLIGHT_TOL = 1e-4
+#: an impulse below this many N s per kg of the robot is no impact (a soft touchdown): its
+#: tangential-to-normal ratio is not a friction the ground must supply.
+IMPULSE_FLOOR = 1e-6
 #: the guards' residuals [m, N] and the impact's recomputation error allowed.
 GUARD_TOL = 1e-5
 
@@ -169,7 +172,7 @@ def _edge(nlp, i: int, v: dict, e: dict | None, out: dict) -> None:
         out["impact_contact_speed"] = max(out["impact_contact_speed"],
                                           float(np.abs(after[:, k]).max()))
         out["impulse_normal_min"] = min(out["impulse_normal_min"], float(Lam[2 * c + 1]))
-        if Lam[2 * c + 1] > 0:
+        if Lam[2 * c + 1] > IMPULSE_FLOOR * fm.total_mass:     # (a soft landing: none)
             out["impulse_friction_ratio"] = max(out["impulse_friction_ratio"],
                                                 abs(float(Lam[2 * c])) / float(Lam[2 * c + 1]))
     for foot in CONTACT_NAMES:                # a foot left on the ground must lift
