@@ -137,36 +137,11 @@ def cmd_energy(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cycle_command(args: argparse.Namespace, sweep: bool) -> int | None:
-    """``optimize`` / ``sweep`` of a cycle-of-domains problem (kind = "cycle"), or None
-    when the file is another kind."""
-    from gaitopt.app import cycle
-    path = resolve(args.file, "problems")
-    if not cycle.is_cycle_problem(path):
-        return None
-    spec = cycle.load_cycle(path, args.set)
-    out = io.check_output_location(args.out)
-    progress = Progress(args.quiet)
-    with io.result_folder(out) as tmp:
-        s = (cycle.run_cycle_sweep if sweep else cycle.run_cycle)(spec, tmp, progress)
-    progress.done()
-    if not sweep:
-        cycle.print_cycle(s, out)
-        return 0 if s["status"] == "solved" else 1
-    print(f"{'speed':>6} {'status':<20} {'stride [m]':>10} {'flight':>7} {'friction':>8} "
-          f"{'it':>4} {'solve [s]':>9}")
-    for r in s["rows"]:
-        print(f"{r['speed_target']:6.3f} {r['status']:<20} {r['stride_length']:10.4f} "
-              f"{r['flight_fraction']:7.1%} {r['friction_required']:8.3f} {r['iterations']:4d} "
-              f"{r['solve_time_s']:9.3f}")
-    print(f"{s['solved']}/{s['speeds']} solved; results in {out}/")
-    return 0 if s["solved"] == s["speeds"] else 1
-
-
 def cmd_optimize(args: argparse.Namespace) -> int:
     from gaitopt.app.spec import load_problem
     from gaitopt.app.workflows import run_optimize
-    done = _cycle_command(args, sweep=False)
+    from gaitopt.app import cycle       # a kind = "cycle" file: its own solver
+    done = cycle.command(resolve(args.file, "problems"), args, False, Progress(args.quiet))
     if done is not None:
         return done
     spec = load_problem(resolve(args.file, "problems"), args.set)
@@ -194,7 +169,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from gaitopt.app.spec import load_problem
     from gaitopt.app.workflows import run_sweep
-    done = _cycle_command(args, sweep=True)
+    from gaitopt.app import cycle
+    done = cycle.command(resolve(args.file, "problems"), args, True, Progress(args.quiet))
     if done is not None:
         return done
     spec = load_problem(resolve(args.file, "problems"), args.set)

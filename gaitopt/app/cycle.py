@@ -13,7 +13,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 
 from gaitopt.app import io
 from gaitopt.app import cycle_plots
@@ -146,5 +145,31 @@ def print_cycle(s: dict, out) -> None:
           f"results in {out}/")
 
 
-__all__ = ["is_cycle_problem", "load_cycle", "run_cycle", "run_cycle_sweep", "print_cycle",
-           "np"]
+
+
+
+def command(path: str, args, sweep: bool, progress) -> int | None:
+    """The CLI's ``optimize`` (``sweep``) of a kind = "cycle" file at ``path``: the result
+    folder written atomically, the lines printed, the exit code; None when the file is
+    another kind (the caller goes on)."""
+    if not is_cycle_problem(path):
+        return None
+    spec = load_cycle(path, args.set)
+    if sweep and not spec.sweep_speeds:       # (checked before any folder is made)
+        raise SpecError("missing; a sweep needs the speeds, e.g. sweep_speeds = [0.5, 1.0]",
+                        source=spec.source, key="cycle.sweep_speeds")
+    out = io.check_output_location(args.out)
+    with io.result_folder(out) as tmp:
+        s = (run_cycle_sweep if sweep else run_cycle)(spec, tmp, progress)
+    progress.done()
+    if not sweep:
+        print_cycle(s, out)
+        return 0 if s["status"] == "solved" else 1
+    print(f"{'speed':>6} {'status':<20} {'stride [m]':>10} {'flight':>7} {'friction':>8} "
+          f"{'it':>4} {'solve [s]':>9}")
+    for r in s["rows"]:
+        print(f"{r['speed_target']:6.3f} {r['status']:<20} {r['stride_length']:10.4f} "
+              f"{r['flight_fraction']:7.1%} {r['friction_required']:8.3f} {r['iterations']:4d} "
+              f"{r['solve_time_s']:9.3f}")
+    print(f"{s['solved']}/{s['speeds']} solved; results in {out}/")
+    return 0 if s["solved"] == s["speeds"] else 1
