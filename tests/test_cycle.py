@@ -96,6 +96,7 @@ def test_cycle_closes_through_impact_and_relabel(running):
     assert abs(st["lam"][-1, 1]) < 1e-6
 
 
+@pytest.mark.slow
 def test_warm_start_from_the_neighbour(running):
     """Re-solving the built NLP at 1.6 m/s (the speed is a parameter: nothing rebuilt)
     from the 1.5 m/s solution's primal point gives a verified gait at 1.6 m/s."""
@@ -106,6 +107,7 @@ def test_warm_start_from_the_neighbour(running):
     assert abs(warm.summary["speed"] - 1.6) < 1e-6
 
 
+@pytest.mark.slow
 def test_thesis_walks_with_double_support(tmp_path):
     """The CLI's result folder: summary.json with the domains, double support ≥ 10 %, both
     normal forces positive inside it, figures and arrays written."""

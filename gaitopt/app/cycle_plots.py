@@ -62,6 +62,7 @@ def phases_figure(nlp, sol, title: str = "") -> Figure:
         for ax in (ax1, ax2):
             ax.axvspan(s["t"][0], s["t"][-1], color=c, alpha=0.08)
     ax0.set_yticks([])
+    ax0.set_ylabel("domain")
     for body, style in ((0, "-"), (1, "--")):
         t = np.concatenate([s["t"] for s in samples])
         F = np.concatenate([s["forces"][:, body] for s in samples])
