@@ -6,7 +6,8 @@ Result folder: ``summary.json`` (keys of :mod:`gaitopt.nlp.cycle_solve`), ``cycl
 (per domain k: ``d{k}_t``, ``d{k}_z``, ``d{k}_dz``, ``d{k}_ddz``, ``d{k}_u``, ``d{k}_lam``
 at the collocation points; z = (the robot's coordinates, the stance foot's x, y)),
 ``domains.csv``, ``phases.png`` (the domains on a time axis, ground reactions, feet),
-``stick.png`` and ``cycle.gif`` (four cycles in real time, the flight seen).  A sweep writes ``sweep.csv``, ``sweep.png`` and one such folder a speed.
+``stick.png`` and ``cycle.gif`` (four cycles in real time, the flight seen).  A sweep
+writes ``sweep.csv``, ``sweep.png`` and one such folder a speed.
 """
 from __future__ import annotations
 

@@ -218,8 +218,3 @@ def _impact(model: FloatingModel, contacts: tuple[str, ...],
     sol = ca.solve(K, ca.vertcat(ca.mtimes(D, dzm), ca.MX(c, 1)))
     return ca.Function("_".join(("impact",) + contacts + locks), [z, dzm],
                        [sol[:nf], sol[nf:]], ["z", "dz_minus"], ["dz_plus", "Lam"])
-
-
-def lift(x, dx, base=(0.0, 0.0), base_velocity=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
-    """The floating state of a pinned state (x, ẋ) with the stance foot at ``base``."""
-    return (np.r_[np.asarray(x, float), base], np.r_[np.asarray(dx, float), base_velocity])

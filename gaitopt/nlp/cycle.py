@@ -125,9 +125,9 @@ class CycleNLP:
         self._g = ca.Function("cycle_constraints", [w, p], [fg[1]])
         self._stride = ca.Function("cycle_stride", [w], [ca.Function(
             "s", [w, *self.Y], [self.stride])(w, *Y_of_w)])
-        opts = {"ipopt": {"print_level": int(__import__("os").environ.get("GAITOPT_IPOPT_PRINT", 0)), "sb": "yes", "max_iter": spec.max_iter,
+        opts = {"ipopt": {"print_level": 0, "sb": "yes", "max_iter": spec.max_iter,
                           "tol": spec.tol, "acceptable_tol": 1e-6, "acceptable_iter": 10,
-                          "linear_solver": "mumps", "mu_strategy": __import__("os").environ.get("MU", "adaptive")},
+                          "linear_solver": "mumps", "mu_strategy": "adaptive"},
                 "print_time": False, **derivs}
         self._problem, self._opts = {"x": w, "p": p, "f": fg[0], "g": fg[1]}, opts
         self.solver = ca.nlpsol("cycle", "ipopt", self._problem, opts)
@@ -157,10 +157,6 @@ class CycleNLP:
         relabelling): :func:`~gaitopt.nlp.cycle_spec.impact_set`."""
         a, b = self.spec.domains[i], self.spec.domains[(i + 1) % len(self.spec.domains)]
         return impact_set(a, b)
-
-    def impact_contacts(self, i: int) -> tuple[str, ...]:
-        """The feet of edge i's impact, in its domain's labels."""
-        return self.impact_set(i)[0]
 
     def pack(self, domains: list[dict], edges: list[dict | None]) -> np.ndarray:
         """w from per-domain and per-edge dicts (:meth:`CycleLayout.pack`)."""

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from gaitopt.model.floating import CONTACT_NAMES
 
 
 def _angles(robot, s: float, alpha: float, knee: float, s_lock: float = 1.0) -> np.ndarray:
@@ -99,5 +98,3 @@ def _base(robot, d, x, t, t0, Td, base_lo, v, T, shape) -> np.ndarray:
     hip_lo = np.array(robot.hip(N @ shape(t0 / T))).ravel()
     return np.array([base_lo[0] + hip_lo[0] + v * (t - t0) - hip[0], y])
 
-
-__all__ = ["cycle_guess", "CONTACT_NAMES"]

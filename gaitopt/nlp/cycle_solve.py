@@ -121,16 +121,14 @@ def cold_solve(nlp: CycleNLP, speed: float | None = None,
     spec = nlp.spec
     half = replace(spec, domains=tuple(replace(d, intervals=max(4, d.intervals // 2))
                                        for d in spec.domains))
-    coarse = nlp.coarse if getattr(nlp, "coarse", None) else CycleNLP(nlp.robot, half)
-    nlp.coarse = coarse                             # built once per NLP
+    coarse = nlp.coarse = nlp.coarse or CycleNLP(nlp.robot, half)    # built once per NLP
     first = coarse.solve(cycle_guess(coarse, speed), progress=progress, speed=speed)
     w0 = interpolated(nlp, coarse, first) if first.solved else cycle_guess(nlp, speed)
     sol = nlp.solve(w0, progress=progress, speed=speed)
     if not sol.solved and first.solved:
         sol = nlp.solve(cycle_guess(nlp, speed), progress=progress, speed=speed)
-    object.__setattr__(sol, "iterations", sol.iterations + first.iterations)
-    object.__setattr__(sol, "solve_time_s", sol.solve_time_s + first.solve_time_s)
-    return sol
+    return replace(sol, iterations=sol.iterations + first.iterations,
+                   solve_time_s=sol.solve_time_s + first.solve_time_s)
 
 
 def solve_cycle(robot, spec, progress: Callable[[str], None] | None = None

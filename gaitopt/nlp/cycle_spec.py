@@ -221,7 +221,8 @@ def parse_cycle(data: Mapping[str, Any], source: str) -> CycleSpec:
     raw = c.data.get("domain")
     if not isinstance(raw, list) or len(raw) < 2:
         raise SpecError("expected two or more [[cycle.domain]] tables", key="cycle.domain")
-    keys = ("name", "contacts", "locks", "intervals", "duration", "min_fraction", "clearance", "guard",
+    keys = ("name", "contacts", "locks", "intervals", "duration", "min_fraction", "clearance",
+            "guard",
             "reset", "relabel")
     domains = tuple(_domain(Table(d, f"cycle.domain[{i}]", keys)) for i, d in enumerate(raw))
     _check_edges(domains, "cycle.domain")

@@ -185,7 +185,8 @@ def _edge(nlp, i: int, v: dict, e: dict | None, out: dict) -> None:
 def verify_cycle(nlp, sol) -> tuple[dict, list[str]]:
     """The checks of the module docstring: numbers, and what failed (empty: verified)."""
     fm, g = nlp.model, nlp.robot.g
-    out = {"replay_error": 0.0, "open_loop_replay_error": 0.0, "flight_parabola_error": 0.0, "flight_momentum_spread": 0.0,
+    out = {"replay_error": 0.0, "open_loop_replay_error": 0.0, "flight_parabola_error": 0.0,
+           "flight_momentum_spread": 0.0,
            "contact_height": 0.0, "contact_slip": 0.0, "normal_force_min": np.inf,
            "friction_ratio_max": 0.0, "free_foot_min_height": np.inf, "guard_error": 0.0,
            "touchdown_speed_min": np.inf, "impact_error": 0.0, "impact_contact_speed": 0.0,
