@@ -37,7 +37,8 @@ import numpy as np
 
 from gaitopt.model.floating import CONTACT_NAMES, FloatingModel
 from gaitopt.nlp.cycle_layout import CycleLayout
-from gaitopt.nlp.cycle_spec import CycleSpec, DomainSpec, edge_feet, edge_locks, impact_set
+from gaitopt.nlp.cycle_spec import (LOCK_NAMES, SWAP, CycleSpec, DomainSpec, edge_feet,
+                                    edge_locks, impact_set)
 from gaitopt.nlp.pointwise import blockwise_derivatives, point_functions
 
 #: Ipopt statuses taken as solved.
@@ -200,8 +201,7 @@ class CycleNLP:
         nxt = s.domains[(i + 1) % len(s.domains)]
         landed, _ = edge_feet(d, nxt)
         prev = s.domains[i - 1]
-        swap = {"stance_foot": "swing_foot", "swing_foot": "stance_foot"}
-        lifted_before = [swap[f] if prev.relabel else f for f in edge_feet(prev, d)[1]]
+        lifted_before = [SWAP[f] if prev.relabel else f for f in edge_feet(prev, d)[1]]
         frac = lay.point_fractions()
         for k, foot in enumerate(CONTACT_NAMES):
             if foot in d.contacts:
@@ -249,7 +249,7 @@ class CycleNLP:
         if not len(K):
             return
         engaged, _ = edge_locks(d, nxt) if d.guard == "knee_lock" else ((), ())
-        names = ("stance_knee", "swing_knee") if len(K) == 2 else ()
+        names = LOCK_NAMES if len(K) == 2 else ()
         for r in range(len(K)):
             knee = names[r] if names else None
             if knee in d.locks:

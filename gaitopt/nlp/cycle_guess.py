@@ -94,7 +94,7 @@ def _base(robot, d, x, t, t0, Td, base_lo, v, T, shape) -> np.ndarray:
     hip = np.array(robot.hip(x)).ravel()
     swing_end = np.array(robot.swing_foot(N @ shape((t0 + Td) / T))).ravel()
     tau = (t - t0) / Td
-    y = (1 - tau) * base_lo[1] + tau * (-swing_end[1]) + 9.81 * (t - t0) * (t0 + Td - t) / 2
+    y = (1 - tau) * base_lo[1] + tau * (-swing_end[1]) + robot.g * (t - t0) * (t0 + Td - t) / 2
     hip_lo = np.array(robot.hip(N @ shape(t0 / T))).ravel()
     return np.array([base_lo[0] + hip_lo[0] + v * (t - t0) - hip[0], y])
 

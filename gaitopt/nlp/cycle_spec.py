@@ -41,7 +41,8 @@ from gaitopt.model.floating import CONTACT_NAMES
 GUARDS = ("touchdown", "lift_off", "knee_lock")
 #: The knees a domain may hold locked (McGeer's knee locks), stance knee first.
 LOCK_NAMES = ("stance_knee", "swing_knee")
-_SWAP = {"stance_foot": "swing_foot", "swing_foot": "stance_foot",
+#: The support exchange on the names of feet and knees.
+SWAP = {"stance_foot": "swing_foot", "swing_foot": "stance_foot",
          "stance_knee": "swing_knee", "swing_knee": "stance_knee"}
 RESETS = ("impact", "identity")
 SCHEMES = ("hermite_simpson", "trapezoidal")
@@ -125,7 +126,7 @@ class CycleSpec:
 def edge_feet(a: DomainSpec, b: DomainSpec) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """The feet that land and that lift on the edge from ``a`` to ``b``, in ``a``'s labels
     (a relabelling edge swaps the names of ``b``'s contacts back)."""
-    after = {_SWAP[c] if a.relabel else c for c in b.contacts}
+    after = {SWAP[c] if a.relabel else c for c in b.contacts}
     landed = tuple(c for c in CONTACT_NAMES if c in after and c not in a.contacts)
     lifted = tuple(c for c in CONTACT_NAMES if c in a.contacts and c not in after)
     return landed, lifted
@@ -134,7 +135,7 @@ def edge_feet(a: DomainSpec, b: DomainSpec) -> tuple[tuple[str, ...], tuple[str,
 def edge_locks(a: DomainSpec, b: DomainSpec) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """The knees that lock and that are released on the edge from ``a`` to ``b``, in
     ``a``'s labels."""
-    after = {_SWAP[c] if a.relabel else c for c in b.locks}
+    after = {SWAP[c] if a.relabel else c for c in b.locks}
     engaged = tuple(c for c in LOCK_NAMES if c in after and c not in a.locks)
     released = tuple(c for c in LOCK_NAMES if c in a.locks and c not in after)
     return engaged, released
@@ -144,8 +145,8 @@ def impact_set(a: DomainSpec, b: DomainSpec) -> tuple[tuple[str, ...], tuple[str
     """The contacts and locks that hold during the impact on the edge from ``a`` to ``b``,
     in ``a``'s labels: the next domain's contacts, and every knee locked before or after
     (legs are rigid through the impact; a knee released by the edge frees after it)."""
-    contacts = {_SWAP[c] if a.relabel else c for c in b.contacts}
-    locks = {_SWAP[c] if a.relabel else c for c in b.locks} | set(a.locks)
+    contacts = {SWAP[c] if a.relabel else c for c in b.contacts}
+    locks = {SWAP[c] if a.relabel else c for c in b.locks} | set(a.locks)
     return (tuple(c for c in CONTACT_NAMES if c in contacts),
             tuple(c for c in LOCK_NAMES if c in locks))
 

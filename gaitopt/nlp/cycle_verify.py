@@ -29,7 +29,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from gaitopt.model.floating import CONTACT_NAMES
-from gaitopt.nlp.cycle_spec import edge_feet, edge_locks
+from gaitopt.nlp.cycle_spec import LOCK_NAMES, edge_feet, edge_locks
 
 #: |contact height| and slip allowed between the points [m].
 CONTACT_TOL = 1e-4
@@ -209,7 +209,7 @@ def verify_cycle(nlp, sol) -> tuple[dict, list[str]]:
         _edge(nlp, i, v, e, out)
         if len(K):
             flex = f["z"][:, :nlp.robot.n] @ K.T
-            free = [r for r, knee in enumerate(("stance_knee", "swing_knee")[:len(K)])
+            free = [r for r, knee in enumerate(LOCK_NAMES[:len(K)])
                     if knee not in d.locks] if len(K) == 2 else list(range(len(K)))
             if free:
                 out["knee_min"] = min(out["knee_min"], float(flex[:, free].min()))
