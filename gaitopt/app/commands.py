@@ -10,7 +10,7 @@ import math
 import sys
 from pathlib import Path
 
-from gaitopt.app import io
+from gaitopt.app import cycle_sim, io
 from gaitopt.app.examples import resolve
 from gaitopt.app.text import fixed, warn_reference_contact, warn_reference_summary
 from gaitopt.core.errors import SpecError
@@ -252,6 +252,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     settings, steps = simulation_settings(args), requested_steps(args)
     out = io.check_output_location(args.out)
     progress = Progress(args.quiet)
+    if cycle_sim.simulate_cycle(spec, args.gait, unc, out, steps, settings, progress):
+        return 0
     gait = load_reference_gait(resolve(args.gait, "problems"), progress)
     check_controller_gait([spec], gait, args.gait)
     with io.result_folder(out) as tmp:

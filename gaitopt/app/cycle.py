@@ -47,7 +47,8 @@ def load_cycle(path: str | Path, overrides=()):
     return spec
 
 
-def _robot(spec):
+def cycle_robot(spec):
+    """The robot of a cycle problem (SpecError naming robot.file)."""
     from gaitopt.model.robot import load_robot
     try:
         return load_robot(spec.robot, spec.slope)
@@ -86,7 +87,7 @@ def run_cycle(spec, out: Path, progress: Callable[[str], None] | None = None) ->
     when Ipopt fails; a result that Ipopt solved but the checks reject is written with
     status ``verification_failed``."""
     from gaitopt.nlp.cycle_solve import solve_cycle
-    nlp, res = solve_cycle(_robot(spec), spec, progress)
+    nlp, res = solve_cycle(cycle_robot(spec), spec, progress)
     sol = res.solution
     if not sol.solved:
         s = res.summary
@@ -104,7 +105,7 @@ def run_cycle_sweep(spec, out: Path, progress: Callable[[str], None] | None = No
     if not spec.sweep_speeds:
         raise SpecError("missing; a sweep needs the speeds, e.g. sweep_speeds = [0.5, 1.0]",
                         source=spec.source, key="cycle.sweep_speeds")
-    nlp = CycleNLP(_robot(spec), spec)
+    nlp = CycleNLP(cycle_robot(spec), spec)
     results = sweep_speeds(nlp, spec.sweep_speeds, progress=progress)
     rows = []
     for v, res in zip(spec.sweep_speeds, results):

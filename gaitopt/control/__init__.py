@@ -12,7 +12,11 @@ over a run (:mod:`.stance`), the run's settings (:mod:`.settings`), the tracking
 of eq. (5.1) over completed steps (:mod:`.metrics`), the multi-step run that ties them
 together (:mod:`.closed_loop`; where it is and its samples: :mod:`.trace`), what it
 returns (:mod:`.result`) and
-an adaptive-step reference for its integrator (:mod:`.adaptive`).
+an adaptive-step reference for its integrator (:mod:`.adaptive`).  Over a cycle of
+domains (running, double support): a domain's reference (:mod:`.cycle_reference`), its
+dynamics for generated C (:mod:`.domain_dynamics`), its law (:mod:`.domain_law`), period
+and chunk (:mod:`.domain_period`), its guards and resets (:mod:`.cycle_events`) and the
+loop (:mod:`.cycle_loop`).
 
 May import: ``gaitopt.core``, ``gaitopt.model``.
 """

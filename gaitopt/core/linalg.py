@@ -7,7 +7,16 @@ import casadi as ca
 def ldl_solve(A: ca.SX, b: ca.SX) -> ca.SX:
     """x with A x = b for a symmetric positive definite A, by A = L diag(d) Lᵀ (no pivoting,
     no square roots): about n³/6 + n² operations, against several times that for
-    ``casadi.solve``'s symbolic QR.  Only the lower triangle of A is read."""
+    ``casadi.solve``'s symbolic QR.  Only the lower triangle of A is read.  ``b`` may have
+    several columns (one factorisation for all)."""
+    if b.shape[1] != 1:
+        L, d = _ldl_factor(A)
+        return ca.horzcat(*[_ldl_back(L, d, b[:, j]) for j in range(b.shape[1])])
+    L, d = _ldl_factor(A)
+    return _ldl_back(L, d, b)
+
+
+def _ldl_factor(A):
     n = A.shape[0]
     L = [[None] * n for _ in range(n)]
     d = [None] * n
@@ -21,6 +30,11 @@ def ldl_solve(A: ca.SX, b: ca.SX) -> ca.SX:
             for k in range(j):
                 s = s - L[i][k] * L[j][k] * d[k]
             L[i][j] = s / d[j]
+    return L, d
+
+
+def _ldl_back(L, d, b):
+    n = len(d)
     y = [None] * n
     for i in range(n):                       # L y = b
         s = b[i]

@@ -177,7 +177,7 @@ def _link_ends(pts, i: int, n_links: int):
     return (pts[k] if j == 0 else pts[k + t + j]), pts[k + t + j + 1]
 
 
-def _constraints(model: FloatingModel, z, dz, contacts, locks):
+def constraint_terms(model: FloatingModel, z, dz, contacts, locks):
     """The constraint Jacobian of a set of contacts and locks and its J̇ ż."""
     rows = model.contact_rows(contacts)
     A = ca.DM(model.lock_rows(locks))
@@ -199,7 +199,7 @@ def _forward(model: FloatingModel, contacts: tuple[str, ...],
     if not contacts and not locks:
         return ca.Function("flight_dynamics", [z, dz, u], [ca.solve(D, rhs), ca.SX(0, 1)],
                            ["z", "dz", "u"], ["ddz", "lam"])
-    J, a = _constraints(model, z, dz, contacts, locks)
+    J, a = constraint_terms(model, z, dz, contacts, locks)
     c = J.size1()
     K = ca.blockcat([[D, -J.T], [J, ca.SX(c, c)]])
     sol = ca.solve(K, ca.vertcat(rhs, -a))

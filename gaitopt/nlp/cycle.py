@@ -10,7 +10,9 @@ the domain's contacts (tangential, normal: 2 a foot).  Per domain:
   equations between points;
 * unilateral forces inside the friction cone, λ_n ≥ 0 and |λ_t| ≤ μ λ_n;
 * the feet off the ground above it, the free swing foot above ``clearance`` over the
-  domain's middle half, the knees not hyperextended, |u| ≤ u_max, |φ̇| ≤ φ̇_max; an ankle
+  domain's middle half, a foot that lifted at the domain's start above
+  ``trailing_clearance`` over its second half, the knees not hyperextended, |u| ≤ u_max,
+  |φ̇| ≤ φ̇_max; an ankle
   motor only while the stance foot is on the ground (in flight it has nothing to push on);
 * the guard at the domain's end: a landing foot on the ground and moving down
   (touchdown), a lifting foot's normal force zero (lift-off);
@@ -216,6 +218,10 @@ class CycleNLP:
             if foot == "swing_foot" and d.clearance > 0:
                 mid = np.flatnonzero((frac >= 0.25) & (frac <= 0.75))
                 self._add(f"{name}: clearance", y[mid], d.clearance, np.inf)
+            if foot in lifted_before and d.trailing_clearance > 0:
+                late = np.flatnonzero(frac >= 0.5)
+                self._add(f"{name}: trailing clearance", y[late], d.trailing_clearance,
+                          np.inf)
         self._knees(i, d, v, nxt)
         B = ca.DM(np.asarray(self.robot.joint_matrix))
         self._add(f"{name}: joint speeds", ca.mtimes(B.T, v["dz"][:n, :]),

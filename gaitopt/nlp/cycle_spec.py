@@ -60,6 +60,9 @@ class DomainSpec:
         duration: (min, max) of its free duration [s].
         min_fraction: its least share of the cycle's time (flight ≥ 0.25 of the stride).
         clearance: the free swing foot's least height over the middle half [m].
+        trailing_clearance: the least height of the foot that left the ground at the
+            domain's start, over the domain's second half [m] (a running flight's rear
+            foot: without it the optimum skims the ground).
         guard, reset, relabel: the edge to the next domain.
     """
 
@@ -73,6 +76,7 @@ class DomainSpec:
     guard: str
     reset: str
     relabel: bool
+    trailing_clearance: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -175,7 +179,8 @@ def _domain(t: Table) -> DomainSpec:
         clearance=t.number("clearance", 0.0, minimum=0.0, maximum=0.5),
         guard=t.string("guard", required=True, choices=GUARDS),
         reset=t.string("reset", required=True, choices=RESETS),
-        relabel=t.boolean("relabel", False))
+        relabel=t.boolean("relabel", False),
+        trailing_clearance=t.number("trailing_clearance", 0.0, minimum=0.0, maximum=0.5))
 
 
 def _check_edges(domains: tuple[DomainSpec, ...], path: str) -> None:
@@ -223,8 +228,7 @@ def parse_cycle(data: Mapping[str, Any], source: str) -> CycleSpec:
     if not isinstance(raw, list) or len(raw) < 2:
         raise SpecError("expected two or more [[cycle.domain]] tables", key="cycle.domain")
     keys = ("name", "contacts", "locks", "intervals", "duration", "min_fraction", "clearance",
-            "guard",
-            "reset", "relabel")
+            "trailing_clearance", "guard", "reset", "relabel")
     domains = tuple(_domain(Table(d, f"cycle.domain[{i}]", keys)) for i, d in enumerate(raw))
     _check_edges(domains, "cycle.domain")
     names = [d.name for d in domains]
