@@ -49,7 +49,7 @@ def _state(nlp, seed=0):
 
 @pytest.mark.parametrize("contacts", SETS)
 def test_hot_path_dynamics_equal_the_kkt_solve(contacts):
-    robot, nlp, _ = _solved("thesis-run")
+    robot, nlp, _ = _solved("thesis-run-control")
     fm = nlp.model
     plant = plant_dynamics(robot, fm, contacts, ())
     kkt = fm.forward_dynamics(contacts)
@@ -78,8 +78,8 @@ def _law_and_plant(name, i):
 
 
 @pytest.mark.parametrize("name, i", [
-    ("thesis-run", 1), ("thesis-run", 0),
-    pytest.param("thesis-walk-double-support", 1, marks=pytest.mark.slow)])
+    ("thesis-run-control", 1), ("thesis-run-control", 0),
+    pytest.param("thesis-walk-double-support-control", 1, marks=pytest.mark.slow)])
 def test_the_law_linearises_the_outputs_exactly(name, i):
     robot, nlp, d, out, law, plant = _law_and_plant(name, i)
     k, n, lam = 10 * ((len(d.t) - 1) // 30), robot.n, 7.0   # a mesh node (refine 10)
@@ -122,7 +122,7 @@ def _check_transitions(loop, run):
 
 
 def test_the_thesis_robot_runs_under_computed_torque():
-    robot, nlp, gait = _solved("thesis-run")
+    robot, nlp, gait = _solved("thesis-run-control")
     loop = CycleLoop(robot, load_controller(resolve("ctc-run", "controllers")), gait)
     run = loop.run(40)                          # 40 cycles = 40 steps = 20 strides
     assert not run.fell, run.fall_reason
@@ -140,7 +140,7 @@ def test_the_thesis_robot_runs_under_computed_torque():
 def test_the_thesis_robot_walks_with_double_support_from_the_cli(tmp_path):
     out = tmp_path / "W"
     subprocess.run([sys.executable, "-m", "gaitopt", "simulate", "ctc", "--gait",
-                    "thesis-walk-double-support", "--steps", "20", "--out", str(out), "-q"],
+                    "thesis-walk-double-support-control", "--steps", "20", "--out", str(out), "-q"],
                    check=True)
     s = json.loads((out / "summary.json").read_text())
     assert s["steps_completed"] == 20 and not s["fell"]
