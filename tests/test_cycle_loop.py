@@ -154,3 +154,18 @@ def test_an_underactuated_robot_is_refused_computed_torque():
     robot, nlp, gait = _solved("rabbit-run")
     with pytest.raises(SpecError, match="underactuated"):
         CycleLoop(robot, load_controller(resolve("ctc-run", "controllers")), gait)
+
+
+def test_the_running_orbits_multipliers_by_sensitivities_match_finite_differences():
+    """λ = 20 (not ctc-run's 80, whose DP ~ 1e-6 is below what differences resolve): the
+    orbit is stable with multipliers well above round-off; Newton converges quadratically
+    from the settled state; DP agrees with central differences of the compiled loop."""
+    from dataclasses import replace
+    from gaitopt.analysis.cycle_map import analyse_cycle
+    robot, nlp, gait = _solved("thesis-run-control")
+    spec = replace(load_controller(resolve("ctc-run", "controllers")), lam=20.0)
+    res = analyse_cycle(CycleLoop(robot, spec, gait))
+    assert res.fixed_point_residual < 1e-10 and res.newton_iterations <= 4
+    assert res.fd_check_relative_error < 1e-5
+    assert 0.05 < res.spectral_radius < 1.0 and res.stable
+    assert abs(res.step_length - gait.stride_length) < 0.01 * gait.stride_length

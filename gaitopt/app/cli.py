@@ -18,6 +18,7 @@ import numpy as np
 
 from gaitopt.app import analysis_commands as ac
 from gaitopt.app import commands as c
+from gaitopt.app import examples
 from gaitopt.core.errors import SolverError, SpecError, interrupted, interrupts_recorded
 from gaitopt.core.tables import allowing_large
 
@@ -197,7 +198,7 @@ def _report_commands(sub) -> None:
     p = _add(sub, "examples", help="list the built-in problem and controller files")
     p.add_argument("--copy", default=None, metavar="DIR",
                    help="copy them (with their schema READMEs) into DIR for editing")
-    p.set_defaults(func=c.cmd_examples)
+    p.set_defaults(func=examples.cmd_examples)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -316,6 +316,8 @@ def cmd_stability(args: argparse.Namespace) -> int:
     requested_steps(args)                          # checked, though the step map needs none
     out = io.check_output_location(args.out)
     progress = Progress(args.quiet)
+    if cycle_sim.stability_cycle(spec, args.gait, unc, out, settings, progress):
+        return 0
     gait = load_reference_gait(resolve(args.gait, "problems"), progress)
     check_controller_gait([spec], gait, args.gait)
     with io.result_folder(out) as tmp:
@@ -332,19 +334,6 @@ def cmd_stability(args: argparse.Namespace) -> int:
           f"{res.wall_time_s:.2f} s; results in {out}/")
     from gaitopt.app.results import fd_check_text
     print("  " + fd_check_text(res))
-    return 0
-
-
-def cmd_examples(args: argparse.Namespace) -> int:
-    from gaitopt.app.examples import copy_examples, listing
-    if args.copy is not None:
-        for path in copy_examples(args.copy):
-            print(path)
-        return 0
-    for kind, name, what in listing():
-        print(f"{kind:<11} {name:<24} {what}")
-    print("Use a name wherever a FILE is asked for (gaitopt design thesis-case4), or copy "
-          "them for editing: gaitopt examples --copy DIR")
     return 0
 
 

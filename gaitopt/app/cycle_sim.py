@@ -59,7 +59,7 @@ def run_cycle_simulation(spec, gait_path: str, uncertainty, out: Path, steps, se
                                       "errors [rad] (eq. 5.1's norm)",
          "realtime_factor": run.realtime_factor, "simulated_time_s": run.simulated_time_s,
          "wall_time_s": run.wall_time_s, "build_time_s": loop.build_time_s,
-         "control_period": spec.control_period, "substeps": settings.substeps,
+         "control_period": spec.control_period, "substeps": loop.substeps,
          "friction": settings.friction, "reference_speed": gait.speed,
          "reference_period": gait.period,
          "eta": None if loop.eta is None else np.asarray(loop.eta).tolist(),
@@ -130,6 +130,52 @@ def simulate_cycle(spec, gait_path, uncertainty, out: Path, steps, settings,
                                  progress)
     progress.done()
     print_run(s, out)
+    return True
+
+
+def stability_cycle(spec, gait_path, uncertainty, out: Path, settings, progress) -> bool:
+    """``stability``'s branch for a cycle problem: the fixed point and multipliers of the
+    cycle's map (:mod:`gaitopt.analysis.cycle_map`) into ``summary.json`` and
+    ``stability.npz`` (False: the gait is not a cycle problem)."""
+    from gaitopt.analysis.cycle_map import analyse_cycle
+    from gaitopt.app.cycle import is_cycle_problem
+    from gaitopt.app.examples import resolve
+    from gaitopt.control.cycle_loop import CycleLoop
+    gait_path = str(resolve(gait_path, "problems"))
+    if not (gait_path.endswith(".toml") and is_cycle_problem(gait_path)):
+        return False
+    robot, nlp, gait = solve_reference(gait_path, progress)
+    loop = CycleLoop(robot, spec, gait, uncertainty, settings)
+    res = analyse_cycle(loop)
+    s = {"kind": "cycle", "controller": spec.name, "uncertainty": loop.uncertainty.as_dict(),
+         "gait": gait_path, "robot": robot.name,
+         "fixed_point": res.fixed_point.tolist(),
+         "fixed_point_residual": res.fixed_point_residual,
+         "multipliers": [[float(m.real), float(m.imag)] for m in res.multipliers],
+         "multiplier_moduli": np.abs(res.multipliers).tolist(),
+         "spectral_radius": res.spectral_radius, "stable": res.stable,
+         "newton_iterations": res.newton_iterations,
+         "newton_residuals": list(res.newton_residuals),
+         "fd_check_relative_error": res.fd_check_relative_error,
+         "fd_check_absolute_error": res.fd_check_absolute_error, "fd_step": res.fd_step,
+         "cycle_period": res.cycle_period, "step_length": res.step_length,
+         "section": "the first domain's start (after the cycle's last reset): the robot's "
+                    "coordinates and rates, the base on the ground at rest",
+         "wall_time_s": res.wall_time_s}
+    with io.result_folder(out) as tmp:
+        io.write_npz(tmp / "stability.npz", jacobian=res.jacobian,
+                     fixed_point=res.fixed_point, multipliers=res.multipliers)
+        io.write_json(tmp / "summary.json", s)
+    progress.done()
+    mods = ", ".join(f"{m:.3g}" for m in np.abs(res.multipliers)[:4])
+    print(f"{spec.name} on {gait.name}: fixed point in {res.newton_iterations} Newton steps "
+          f"(residual {res.fixed_point_residual:.1e}); "
+          f"{'STABLE' if res.stable else 'UNSTABLE'}, spectral radius "
+          f"{res.spectral_radius:.4g} (|multipliers| {mods}, ...)")
+    print(f"  cycle {res.cycle_period:.4f} s, step {res.step_length:.4f} m; sensitivities "
+          f"against central differences (step {res.fd_step:g}): error "
+          f"{res.fd_check_absolute_error:.1e} (relative {res.fd_check_relative_error:.1e}); "
+          f"{res.wall_time_s:.2f} s; results in {out}/")
     return True
 
 

@@ -126,3 +126,16 @@ def copy_examples(dest: Path) -> list[Path]:
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return [dest / d for _, d in planned]
+
+
+def cmd_examples(args) -> int:
+    """``gaitopt examples [--copy DIR]``: list the built-in files, or copy them."""
+    if args.copy is not None:
+        for path in copy_examples(args.copy):
+            print(path)
+        return 0
+    for kind, name, what in listing():
+        print(f"{kind:<11} {name:<24} {what}")
+    print("Use a name wherever a FILE is asked for (gaitopt design thesis-case4), or copy "
+          "them for editing: gaitopt examples --copy DIR")
+    return 0

@@ -14,8 +14,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
+from gaitopt.core.cycle_gait import ident
 from gaitopt.model.floating import CONTACT_NAMES
 
 #: A foot off the ground may be this far below it before it is a contact [m].
@@ -44,8 +46,8 @@ def first_event(ev: np.ndarray, tau: np.ndarray, settings, late_at: float) -> in
     return int(hits[0]) if len(hits) else None
 
 
-def locate(period, x, s, tau: float, gains, Tf: float, settings, late_at: float
-           ) -> tuple[str, float]:
+def locate(period, x, s, tau: float, gains, Tf: float, settings, late_at: float,
+           time_tol: float = TIME_TOL) -> tuple[str, float]:
     """Which check trips first inside the period that starts at (x, s, τ), and after how
     long (Illinois on dt ∈ (0, T_f]; the guard wins a tie with no other)."""
     def margins(dt: float) -> dict[str, float]:
@@ -60,20 +62,21 @@ def locate(period, x, s, tau: float, gains, Tf: float, settings, late_at: float
         if kind == "late":
             dt = max(late_at - tau, 0.0)
         else:
-            dt = _illinois(lambda h: margins(h)[kind], 0.0, Tf, value)
+            dt = _illinois(lambda h: margins(h)[kind], 0.0, Tf, value, time_tol)
         if dt < best[1] or (dt == best[1] and kind == "guard"):
             best = (kind, dt)
     return best
 
 
-def _illinois(f, a: float, b: float, fb: float) -> float:
+def _illinois(f, a: float, b: float, fb: float, tol: float = TIME_TOL) -> float:
     """The root of f in [a, b] with f(b) ≤ 0 < f(a) (a = 0 is the period's start, where
-    the check held), to :data:`TIME_TOL`; the bracket's end where f ≤ 0."""
+    the check held), to :data:`TIME_TOL` (the last two estimates that close); the end of
+    the bracket where f ≤ 0, so the state returned has tripped the check."""
     fa = f(a) if a > 0 else f(1e-14)
     if fa <= 0:
         return a
-    side = 0
-    for _ in range(100):
+    side, last = 0, None
+    for _ in range(60):
         c = b - fb * (b - a) / (fb - fa)
         fc = f(c)
         if fc <= 0:
@@ -86,8 +89,15 @@ def _illinois(f, a: float, b: float, fb: float) -> float:
             if side == 1:
                 fb /= 2
             side = 1
-        if b - a < TIME_TOL:
+        if b - a < tol:
             break
+        if last is not None and abs(c - last) < tol:
+            if fc <= 0:
+                return c
+            nudge = min(c + 2 * tol, b)          # just past the root: a tripped state
+            if f(nudge) <= 0:
+                return nudge
+        last = c
     return b
 
 
@@ -103,20 +113,39 @@ class EdgeOutcome:
     record: dict
 
 
-def apply_edge(fm, d, nxt, x: np.ndarray, friction: float) -> EdgeOutcome:
-    """The reset of domain ``d``'s edge at state ``x`` (module docstring)."""
+def edge_function(fm, d) -> ca.Function:
+    """``edge_<domain>(x) -> (x_plus, Lam, V_minus, V_plus, P)`` of domain ``d``'s edge:
+    the state after the reset and the support exchange, the impact's impulses (none at a
+    lift-off), both feet's velocities (2 x 2) before and after the reset and their places
+    (for :func:`apply_edge`, and differentiable for the cycle's map)."""
     nf = fm.nf
+    x = ca.MX.sym("x", 2 * nf)
     z, dz = x[:nf], x[nf:]
-    V = np.array(fm.feet_velocity(z, dz))
+    if d.reset == "impact":
+        dz_plus, Lam = fm.impact(d.impact_contacts)(z, dz)
+    else:
+        dz_plus, Lam = dz, ca.MX(0, 1)
+    zr, dzr = fm.relabel(z, dz_plus) if d.relabel else (z, dz_plus)
+    return ca.Function(f"edge_{ident(d.name)}", [x],
+                       [ca.vertcat(zr, dzr), Lam, fm.feet_velocity(z, dz),
+                        fm.feet_velocity(z, dz_plus), fm.feet(z)],
+                       ["x"], ["x_plus", "Lam", "V_minus", "V_plus", "P"])
+
+
+def apply_edge(edge, d, x: np.ndarray, friction: float, total_mass: float) -> EdgeOutcome:
+    """The reset of domain ``d``'s edge at state ``x`` (module docstring), by its
+    :func:`edge_function` ``edge`` (any callable returning its outputs, flattened)."""
+    x_plus, Lam, V, Vp, P = edge(x)
+    V, Vp, P = (np.asarray(a).reshape(2, 2, order="F") for a in (V, Vp, P))
+    Lam = np.asarray(Lam).ravel()
     col = {c: CONTACT_NAMES.index(c) for c in CONTACT_NAMES}
-    floor = IMPULSE_FLOOR * fm.total_mass
+    floor = IMPULSE_FLOOR * total_mass
     problems, record = [], {}
     if d.reset == "impact":
         for c in d.landing:
             if V[1, col[c]] >= 0:
                 problems.append(f"the {c.replace('_', ' ')} touched down moving up "
                                 f"({V[1, col[c]]:.3g} m/s)")
-        dz_plus, Lam = (np.array(a).ravel() for a in fm.impact(d.impact_contacts)(z, dz))
         record["impulse"] = {}
         for j, c in enumerate(d.impact_contacts):
             lt, ln = float(Lam[2 * j]), float(Lam[2 * j + 1])
@@ -127,13 +156,10 @@ def apply_edge(fm, d, nxt, x: np.ndarray, friction: float) -> EdgeOutcome:
             elif ln > floor and abs(lt) > friction * ln:
                 problems.append(f"the {c.replace('_', ' ')} slipped at the impact "
                                 f"(|Λ_t|/Λ_n = {abs(lt) / ln:.3g} > μ = {friction:g})")
-        dz = dz_plus
         kind = "touchdown"
     else:
         kind = "lift_off" if d.guard == "lift_off" else d.guard
         record["force"] = {c: 0.0 for c in d.lifting}
-    Vp = np.array(fm.feet_velocity(z, dz))
-    P = np.array(fm.feet(z))
     for c in CONTACT_NAMES:
         if c in d.impact_contacts or (c in d.contacts and c not in d.lifting):
             continue
@@ -141,6 +167,5 @@ def apply_edge(fm, d, nxt, x: np.ndarray, friction: float) -> EdgeOutcome:
             problems.append(f"the {c.replace('_', ' ')} leaves the ground moving down "
                             f"({Vp[1, col[c]]:.3g} m/s)")
     record["feet_velocity"] = {c: Vp[:, col[c]].tolist() for c in CONTACT_NAMES}
-    if d.relabel:
-        z, dz = (np.array(a).ravel() for a in fm.relabel(z, dz))
-    return EdgeOutcome(not problems, "; ".join(problems), kind, np.r_[z, dz], record)
+    return EdgeOutcome(not problems, "; ".join(problems), kind, np.asarray(x_plus).ravel(),
+                       record)

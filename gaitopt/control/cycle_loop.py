@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gaitopt.control.cycle_events import EdgeOutcome, apply_edge, first_event, locate
+from gaitopt.control.cycle_events import (EdgeOutcome, apply_edge, edge_function, first_event,
+                                          locate)
 from gaitopt.control.domain_law import domain_law, domain_outputs
 from gaitopt.control.domain_period import EVENT_NAMES, domain_chunk, domain_period
 from gaitopt.control.laws import gain_vector
@@ -148,19 +149,24 @@ class CycleLoop:
         n = robot.n
         torso = float(np.mean(np.concatenate([
             np.array(robot.torso_angle(d.z[:, :n].T)).ravel() for d in gait.domains])))
-        periods = [domain_period(robot, self.plant, d, law, o, s.substeps, s.friction, torso)
+        # the RK4 step of the walking loop (its 2 ms period over ``substeps``: 1 ms), so a
+        # shorter control period does not integrate more finely than walking does
+        self.substeps = max(1, int(np.ceil(spec.control_period * s.substeps / 0.002 - 1e-9)))
+        periods = [domain_period(robot, self.plant, d, law, o, self.substeps, s.friction, torso)
                    for d, law, o in zip(gait.domains, laws, self.outputs)]
         chunks = [domain_chunk(p, spec.control_period, s.chunk) for p in periods]
-        fns = periods + chunks
+        self.edges = [edge_function(self.plant, d) for d in gait.domains]
+        fns = periods + chunks + self.edges
         self.compiled = False
         if s.compile and codegen.find_compiler() is not None:
             lib = codegen.compile_functions(fns, "cycle_loop")
             fns = [lib[f.name()] for f in fns]
             self.compiled = fns[0].class_name() == "External"
         nd = len(gait.domains)
-        self.period_fns, self.chunk_fns = fns[:nd], fns[nd:]
+        self.period_fns, self.chunk_fns = fns[:nd], fns[nd:2 * nd]
         self._period = [codegen.BufferedCall(f) for f in self.period_fns]
         self._chunk = [codegen.BufferedCall(f) for f in self.chunk_fns]
+        self._edge = [codegen.BufferedCall(f) for f in fns[2 * nd:]]
         self.symbolic_periods = periods
         self.build_time_s = time.perf_counter() - t0
 
@@ -210,8 +216,8 @@ class CycleLoop:
             xe = self._period[i](x, s, tau, dt, self.gains)[0]
             t += dt
             nxt = (i + 1) % len(g.domains)
-            out: EdgeOutcome = apply_edge(self.plant, d, g.domains[nxt], xe,
-                                          self.settings.friction)
+            out: EdgeOutcome = apply_edge(self._edge[i], d, xe, self.settings.friction,
+                                          self.plant.total_mass)
             transitions.append({"t": t, "from": d.name, "to": g.domains[nxt].name,
                                 "kind": out.kind, "step": done + 1, **out.record})
             T.append(np.array([t]))

@@ -1,0 +1,194 @@
+"""The Poincaré map of the hybrid closed loop over a cycle of domains, its sensitivities,
+fixed point and Floquet multipliers (``gaitopt stability`` on a kind "cycle" gait).
+
+Section: the first domain's start, just after the cycle's last reset — single support on
+the stance foot, its base on the ground and at rest.  The map's state is the robot's
+coordinates and rates ξ = (x, ẋ) (2n): the base's place is shift-invariant (x_b) or fixed
+by the section (y_b = 0, ż_b = 0).  P(ξ) runs one cycle of :class:`CycleLoop`.
+
+DP by sensitivities through every period, guard and reset, the way the loop steps:
+
+* a period (x, s) → (x', s') (torque held; RK4): its Jacobian in (x, s) from CasADi's AD of
+  the period Function;
+* the period that ends the domain, cut at the guard's instant δ (g(Φ(x, s, δ)) = 0): the
+  instant moves with the state, dδ = −(∂g/∂(x, s) M)/(∂g/∂δ), and the state at the guard
+  varies by ∂Φ/∂(x, s) M + ∂Φ/∂δ dδ — unless the guard trips at a sample instant (the
+  held torque's step moves a normal force through zero: a lift-off under sampled control
+  usually does), where the instant stays put and δ = 0;
+* the reset (impact, support exchange): the Jacobian of the edge Function;
+* the sliding-mode integral and τ restart at zero in every domain (no dependence).
+
+Checked against central differences of P (the compiled loop itself).  The fixed point by
+Newton on P(ξ) − ξ from the state the loop reaches after a few cycles; the multipliers are
+the eigenvalues of DP there.  A cycle with double support has structural zero multipliers:
+its lift-off states lie on the double-support manifold (both feet down, the guard).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from gaitopt.control.cycle_events import first_event, locate
+from gaitopt.control.cycle_loop import CycleLoop
+from gaitopt.core.errors import SolverError, SpecError
+
+
+@dataclass(frozen=True)
+class CycleStability:
+    """Attributes:
+        fixed_point: ξ* = (x, ẋ) at the section; fixed_point_residual: max |P(ξ*) − ξ*|.
+        multipliers: the eigenvalues of DP(ξ*) (complex, by decreasing modulus);
+        spectral_radius, stable: max |multiplier| and whether it is below 1.
+        jacobian: DP(ξ*) (2n x 2n) by sensitivities; fd_check_relative_error: max |DP −
+            central differences| / max |DP| (step ``fd_step``), and the same unscaled: a
+            loop that forgets a disturbance within a cycle (computed torque at λ = 80: DP ~
+            1e-6) has a DP below what the differences resolve, and only the absolute
+            figure means something.
+        newton_iterations, newton_residuals; cycle_period [s], step_length [m] of the
+        orbit; wall_time_s.
+    """
+
+    fixed_point: np.ndarray
+    fixed_point_residual: float
+    multipliers: np.ndarray
+    spectral_radius: float
+    stable: bool
+    jacobian: np.ndarray
+    fd_check_relative_error: float | None
+    fd_check_absolute_error: float | None
+    fd_step: float
+    newton_iterations: int
+    newton_residuals: tuple
+    cycle_period: float
+    step_length: float
+    wall_time_s: float
+
+
+class CycleMap:
+    """P and DP of one closed loop over a cycle (module docstring); build once."""
+
+    def __init__(self, loop: CycleLoop):
+        first = loop.gait.domains[0]
+        if tuple(first.contacts) != ("stance_foot",) or first.locks:
+            raise SpecError("stability over a cycle needs its first domain to be single "
+                            f"support on the stance foot; {first.name!r} is not",
+                            key="cycle.domain[0].contacts")
+        self.loop, self.n, self.nf = loop, loop.robot.n, loop.plant.nf
+        self.index = np.r_[np.arange(self.n), self.nf + np.arange(self.n)]
+        self._period_jac = [self._jacobian_of_period(p) for p in loop.symbolic_periods]
+        self._edge_jac = [self._jacobian_of_edge(e) for e in loop.edges]
+
+    @staticmethod
+    def _jacobian_of_edge(edge: ca.Function) -> ca.Function:
+        x = ca.MX.sym("x", edge.size1_in(0))
+        return ca.Function(f"{edge.name()}_sens", [x], [ca.jacobian(edge(x)[0], x)])
+
+    @staticmethod
+    def _jacobian_of_period(period: ca.Function) -> ca.Function:
+        x, s = ca.MX.sym("x", period.size1_in(0)), ca.MX.sym("s", period.size1_in(1))
+        tau, dt = ca.MX.sym("tau"), ca.MX.sym("dt")
+        gains = ca.MX.sym("gains", period.size1_in(4))
+        xn, sn, _, _, ev = period(x, s, tau, dt, gains)
+        out, inp = ca.vertcat(xn, sn), ca.vertcat(x, s)
+        return ca.Function(f"{period.name()}_sens", [x, s, tau, dt, gains],
+                           [ca.jacobian(out, inp), ca.jacobian(out, dt),
+                            ca.jacobian(ev[0], inp), ca.jacobian(ev[0], dt)])
+
+    def full_state(self, xi: np.ndarray) -> np.ndarray:
+        """The section's floating state of ξ: the base at the origin, at rest."""
+        X = np.zeros(2 * self.nf)
+        X[self.index] = xi
+        return X
+
+    def __call__(self, xi: np.ndarray, derivatives: bool = True
+                 ) -> tuple[np.ndarray, np.ndarray | None, dict]:
+        """P(ξ), DP(ξ) (None without ``derivatives``) and the cycle's period and step."""
+        loop, g = self.loop, self.loop.gait
+        Tf, nf = loop.spec.control_period, self.nf
+        x = self.full_state(np.asarray(xi, float))
+        M = np.eye(2 * nf)[:, self.index] if derivatives else None
+        t = 0.0
+        for i, d in enumerate(g.domains):
+            k = len(loop.outputs[i].H)
+            s, tau = np.zeros(k), 0.0
+            Ms = np.vstack([M, np.zeros((k, M.shape[1]))]) if derivatives else None
+            late_at = 10 * d.duration + 1.0
+            while True:
+                xn, sn, _, _, ev = loop._period[i](x, s, tau, Tf, loop.gains)
+                kind = None
+                if first_event(ev[:, None], [tau + Tf], loop.settings, late_at) is not None:
+                    kind, dt = locate(loop._period[i], x, s, tau, loop.gains, Tf,
+                                      loop.settings, late_at, time_tol=1e-13)
+                if kind is None:
+                    if derivatives:
+                        Ms = np.array(self._period_jac[i](x, s, tau, Tf, loop.gains)[0]) @ Ms
+                    x, s, tau, t = xn, sn, tau + Tf, t + Tf
+                    if tau > late_at:
+                        raise SolverError(f"the cycle map: the {d.guard} of {d.name!r} did "
+                                          "not come")
+                    continue
+                if kind != "guard":
+                    raise SolverError(f"the cycle map: the orbit falls in {d.name!r} "
+                                      f"({kind}) at t = {t + dt:.4f} s")
+                xe = loop._period[i](x, s, tau, dt, loop.gains)[0]
+                if derivatives and dt == 0.0:
+                    # the guard tripped at the sample instant itself (the held torque's step
+                    # moved the force through zero): the instant does not move with the state
+                    M = np.array(self._edge_jac[i](xe)) @ Ms[:2 * nf]
+                elif derivatives:
+                    Jx, Jt, gx, gt = (np.array(a) for a in
+                                      self._period_jac[i](x, s, tau, dt, loop.gains))
+                    ddt = -(gx @ Ms) / float(np.ravel(gt)[0])
+                    M = (Jx @ Ms + Jt @ ddt)[:2 * nf]
+                    M = np.array(self._edge_jac[i](xe)) @ M
+                x = loop._edge[i](xe)[0]
+                t += dt
+                break
+        step = float(x[self.n])                   # the base moved to the new stance foot
+        return x[self.index], (M[self.index] if derivatives else None), \
+            {"period": t, "step_length": step}
+
+
+def analyse_cycle(loop: CycleLoop, settle: int = 5, tol: float = 1e-10, max_iter: int = 20,
+                  fd_step: float | None = 1e-5) -> CycleStability:
+    """The fixed point of the cycle's map and its multipliers (module docstring); the
+    Newton start is the state after ``settle`` cycles of the loop (SolverError if it
+    falls, or if Newton does not converge).  ``fd_step``: the central differences' step
+    (1e-5: the event instants are located to 1e-13 s, so smaller steps see round-off)."""
+    t0 = time.perf_counter()
+    cmap = CycleMap(loop)
+    run = loop.run(settle)
+    if run.fell:
+        raise SolverError(f"the closed loop falls before its cycle settles: {run.fall_reason}")
+    z, dz = run.cycle_starts[-1]
+    xi = np.r_[z, dz][cmap.index]
+    residuals = []
+    for it in range(max_iter):
+        P, J, _ = cmap(xi)
+        F = P - xi
+        residuals.append(float(np.abs(F).max()))
+        if residuals[-1] < tol:
+            break
+        xi = xi - np.linalg.solve(J - np.eye(len(xi)), F)
+    else:
+        raise SolverError(f"no fixed point of the cycle map: Newton's residual "
+                          f"{residuals[-1]:.2e} after {max_iter} steps")
+    P, J, info = cmap(xi)
+    fd = fd_abs = None
+    if fd_step:
+        D = np.zeros_like(J)
+        for j in range(len(xi)):
+            e = np.zeros(len(xi))
+            e[j] = fd_step
+            D[:, j] = (cmap(xi + e, False)[0] - cmap(xi - e, False)[0]) / (2 * fd_step)
+        fd_abs = float(np.abs(D - J).max())
+        fd = fd_abs / max(float(np.abs(J).max()), 1e-300)
+    mult = np.linalg.eigvals(J)
+    mult = mult[np.argsort(-np.abs(mult))]
+    rho = float(np.abs(mult).max())
+    return CycleStability(xi, float(np.abs(P - xi).max()), mult, rho, rho < 1, J, fd, fd_abs,
+                          fd_step or 0.0, len(residuals) - 1, tuple(residuals),
+                          info["period"], info["step_length"], time.perf_counter() - t0)
