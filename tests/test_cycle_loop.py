@@ -88,14 +88,17 @@ def test_the_law_linearises_the_outputs_exactly(name, i):
     dz = d.dz[k] + np.r_[rng.normal(scale=0.1, size=n), 0, 0]
     ref = (d.z[k], d.dz[k], d.ddz[k], d.u[k])
     gains = np.r_[lam, 0.2, np.zeros(n)]
-    u, _, y = (np.array(v).ravel() for v in law(z, dz, np.zeros(len(out.H)), *ref, gains))
+    k2 = 2 * len(out.H)
+    u, _, y, _ = (np.array(v).ravel() for v in law(z, dz, np.zeros(len(out.H)), *ref, 0.0,
+                                                   np.zeros(k2), gains))
     ddz, _ = plant(z, dz, u)
     H = out.H
     e, de = H @ (z[:n] - ref[0][:n]), H @ (dz[:n] - ref[1][:n])
     want = H @ ref[2][:n] - 2 * lam * de - lam ** 2 * e
     assert np.abs(H @ np.array(ddz).ravel()[:n] - want).max() < 1e-7 * max(1, np.abs(want).max())
     if len(d.contacts) == 2:        # on the reference: the reference's own torques
-        u0 = np.array(law(d.z[k], d.dz[k], np.zeros(len(out.H)), *ref, gains)[0]).ravel()
+        u0 = np.array(law(d.z[k], d.dz[k], np.zeros(len(out.H)), *ref, 0.0, np.zeros(k2),
+                          gains)[0]).ravel()
         assert np.abs(u0 - d.u[k]).max() < 1e-6 * max(1.0, np.abs(d.u[k]).max())
 
 
@@ -136,6 +139,30 @@ def test_the_thesis_robot_runs_under_computed_torque():
     assert run.mean_tracking_error < 0.01
 
 
+def test_the_thesis_robot_runs_under_computed_torque_with_40_percent_model_errors():
+    """§5.3's 40 % case (every parameter of the controller's model 40 % off): 20 strides,
+    every transition physical; the error a reset leaves is blended out (without the blend
+    this run lands into a pull at the first touchdown: checked, it falls)."""
+    from gaitopt.control import Uncertainty
+    robot, nlp, gait = _solved("thesis-run-control")
+    spec = load_controller(resolve("ctc-run", "controllers"))
+    loop = CycleLoop(robot, spec, gait, Uncertainty.case("40"))
+    run = loop.run(40)
+    assert not run.fell, run.fall_reason
+    _check_transitions(loop, run)
+    stiff = CycleLoop(robot, spec, gait, Uncertainty.case("40"), blend=0.0).run(3)
+    assert stiff.fell and stiff.steps_completed < 3
+
+
+@pytest.mark.slow
+def test_rabbits_fully_actuated_variant_runs_under_computed_torque():
+    robot, nlp, gait = _solved("rabbit-run-ankle")
+    loop = CycleLoop(robot, load_controller(resolve("ctc-run", "controllers")), gait)
+    run = loop.run(40)
+    assert not run.fell, run.fall_reason
+    _check_transitions(loop, run)
+
+
 @pytest.mark.slow
 def test_the_thesis_robot_walks_with_double_support_from_the_cli(tmp_path):
     out = tmp_path / "W"
@@ -156,16 +183,19 @@ def test_an_underactuated_robot_is_refused_computed_torque():
         CycleLoop(robot, load_controller(resolve("ctc-run", "controllers")), gait)
 
 
-def test_the_running_orbits_multipliers_by_sensitivities_match_finite_differences():
+@pytest.mark.parametrize("blend", [0.0, 0.3])
+def test_the_running_orbits_multipliers_by_sensitivities_match_finite_differences(blend):
     """λ = 20 (not ctc-run's 80, whose DP ~ 1e-6 is below what differences resolve): the
-    orbit is stable with multipliers well above round-off; Newton converges quadratically
-    from the settled state; DP agrees with central differences of the compiled loop."""
+    orbit is stable; Newton converges from the settled state; DP agrees with central
+    differences of the compiled loop, with and without the post-reset blend (whose offset
+    depends on the entry state).  Without the blend the multipliers are well above
+    round-off (the time reference's error carried through the resets)."""
     from dataclasses import replace
     from gaitopt.analysis.cycle_map import analyse_cycle
     robot, nlp, gait = _solved("thesis-run-control")
     spec = replace(load_controller(resolve("ctc-run", "controllers")), lam=20.0)
-    res = analyse_cycle(CycleLoop(robot, spec, gait))
+    res = analyse_cycle(CycleLoop(robot, spec, gait, blend=blend))
     assert res.fixed_point_residual < 1e-10 and res.newton_iterations <= 4
     assert res.fd_check_relative_error < 1e-5
-    assert 0.05 < res.spectral_radius < 1.0 and res.stable
+    assert res.stable and (blend > 0 or 0.05 < res.spectral_radius)
     assert abs(res.step_length - gait.stride_length) < 0.01 * gait.stride_length

@@ -16,7 +16,9 @@ DP by sensitivities through every period, guard and reset, the way the loop step
   held torque's step moves a normal force through zero: a lift-off under sampled control
   usually does), where the instant stays put and δ = 0;
 * the reset (impact, support exchange): the Jacobian of the edge Function;
-* the sliding-mode integral and τ restart at zero in every domain (no dependence).
+* the sliding-mode integral and τ restart at zero in every domain (no dependence); the
+  blended correction's offset is the outputs' (y, ẏ) at the domain's entry, a function of
+  the entry state (its Jacobian by AD too).
 
 Checked against central differences of P (the compiled loop itself).  The fixed point by
 Newton on P(ξ) − ξ from the state the loop reaches after a few cycles; the multipliers are
@@ -91,11 +93,13 @@ class CycleMap:
         x, s = ca.MX.sym("x", period.size1_in(0)), ca.MX.sym("s", period.size1_in(1))
         tau, dt = ca.MX.sym("tau"), ca.MX.sym("dt")
         gains = ca.MX.sym("gains", period.size1_in(4))
-        xn, sn, _, _, ev = period(x, s, tau, dt, gains)
-        out, inp = ca.vertcat(xn, sn), ca.vertcat(x, s)
-        return ca.Function(f"{period.name()}_sens", [x, s, tau, dt, gains],
+        off = ca.MX.sym("offset", period.size1_in(5))
+        xn, sn, _, y, ev, dy = period(x, s, tau, dt, gains, off)
+        out, inp = ca.vertcat(xn, sn, off), ca.vertcat(x, s, off)
+        return ca.Function(f"{period.name()}_sens", [x, s, tau, dt, gains, off],
                            [ca.jacobian(out, inp), ca.jacobian(out, dt),
-                            ca.jacobian(ev[0], inp), ca.jacobian(ev[0], dt)])
+                            ca.jacobian(ev[0], inp), ca.jacobian(ev[0], dt),
+                            ca.jacobian(ca.vertcat(y, dy), x)])
 
     def full_state(self, xi: np.ndarray) -> np.ndarray:
         """The section's floating state of ξ: the base at the origin, at rest."""
@@ -114,17 +118,23 @@ class CycleMap:
         for i, d in enumerate(g.domains):
             k = len(loop.outputs[i].H)
             s, tau = np.zeros(k), 0.0
-            Ms = np.vstack([M, np.zeros((k, M.shape[1]))]) if derivatives else None
+            off = loop.entry_offset(i, x)
+            period = loop.period_call(i, off)
+            jac = lambda *a: [np.array(v) for v in self._period_jac[i](*a, off)]
+            if derivatives:         # (x, s, offset): the offset is (y, ẏ) at the entry
+                dO = jac(x, s, 0.0, 0.0, loop.gains)[4] if loop.blend > 0 else \
+                    np.zeros((2 * k, 2 * nf))
+                Ms = np.vstack([M, np.zeros((k, M.shape[1])), dO @ M])
             late_at = 10 * d.duration + 1.0
             while True:
-                xn, sn, _, _, ev = loop._period[i](x, s, tau, Tf, loop.gains)
+                xn, sn, _, _, ev, _ = period(x, s, tau, Tf, loop.gains)
                 kind = None
                 if first_event(ev[:, None], [tau + Tf], loop.settings, late_at) is not None:
-                    kind, dt = locate(loop._period[i], x, s, tau, loop.gains, Tf,
-                                      loop.settings, late_at, time_tol=1e-13)
+                    kind, dt = locate(period, x, s, tau, loop.gains, Tf, loop.settings,
+                                      late_at, time_tol=1e-13)
                 if kind is None:
                     if derivatives:
-                        Ms = np.array(self._period_jac[i](x, s, tau, Tf, loop.gains)[0]) @ Ms
+                        Ms = jac(x, s, tau, Tf, loop.gains)[0] @ Ms
                     x, s, tau, t = xn, sn, tau + Tf, t + Tf
                     if tau > late_at:
                         raise SolverError(f"the cycle map: the {d.guard} of {d.name!r} did "
@@ -133,14 +143,19 @@ class CycleMap:
                 if kind != "guard":
                     raise SolverError(f"the cycle map: the orbit falls in {d.name!r} "
                                       f"({kind}) at t = {t + dt:.4f} s")
-                xe = loop._period[i](x, s, tau, dt, loop.gains)[0]
+                if dt > 0.0:            # polish the instant: Newton on g(δ) = 0
+                    for _ in range(2):
+                        g_dt = period(x, s, tau, dt, loop.gains)[4][0]
+                        slope = float(np.ravel(jac(x, s, tau, dt, loop.gains)[3])[0])
+                        if slope != 0.0:
+                            dt = min(max(dt - g_dt / slope, 0.0), Tf)
+                xe = period(x, s, tau, dt, loop.gains)[0]
                 if derivatives and dt == 0.0:
                     # the guard tripped at the sample instant itself (the held torque's step
                     # moved the force through zero): the instant does not move with the state
                     M = np.array(self._edge_jac[i](xe)) @ Ms[:2 * nf]
                 elif derivatives:
-                    Jx, Jt, gx, gt = (np.array(a) for a in
-                                      self._period_jac[i](x, s, tau, dt, loop.gains))
+                    Jx, Jt, gx, gt, _ = jac(x, s, tau, dt, loop.gains)
                     ddt = -(gx @ Ms) / float(np.ravel(gt)[0])
                     M = (Jx @ Ms + Jt @ ddt)[:2 * nf]
                     M = np.array(self._edge_jac[i](xe)) @ M

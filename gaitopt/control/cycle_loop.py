@@ -9,7 +9,10 @@ domain's reference on the estimated model.  The loop watches every guard where i
 locates the instant by bisection of the period's length, applies the edge's reset (the
 plastic impact with the next contact set, or none) and the support exchange, checks that
 the transition is physical, and starts the next domain's reference (τ = 0) and a zeroed
-sliding-mode integral.
+sliding-mode integral.  The error a reset leaves (the outputs' y, ẏ at the domain's
+start) is blended out over the first :data:`BLEND` of the domain rather than removed by a
+torque step (:func:`~gaitopt.control.domain_law.domain_law`): with the thesis's 40 % model
+errors the step would pull the landing foot off the ground.
 
 A planned guard that comes early or late is taken where it comes (a touchdown in flight
 before the reference's, a lift-off before the stance's end); an event the cycle does not
@@ -36,6 +39,9 @@ from gaitopt.core.cycle_gait import CycleGait
 from gaitopt.core.errors import SpecError
 from gaitopt.model.floating import FloatingModel
 
+#: The share of a domain over which the error a reset leaves is blended out
+#: (:func:`~gaitopt.control.domain_law.domain_law`'s ``blend``).
+BLEND = 0.3
 #: How much later than its reference a domain's guard may come before the run is a fall
 #: (a fraction of the domain's duration, and at least this many seconds).
 LATE_FRACTION, LATE_MIN = 0.5, 0.05
@@ -125,7 +131,7 @@ class CycleLoop:
 
     def __init__(self, robot, spec: ControllerSpec, gait: CycleGait,
                  uncertainty: Uncertainty | None = None,
-                 settings: SimulationSettings | None = None):
+                 settings: SimulationSettings | None = None, blend: float = BLEND):
         t0 = time.perf_counter()
         if spec.kind not in ("ctc", "smc", "hzd_io"):
             raise SpecError(f"{spec.kind} does not run over a cycle of domains; expected "
@@ -144,7 +150,9 @@ class CycleLoop:
                     else None)
         self.gains = gain_vector(spec, self.eta, robot.n)
         self.outputs = [domain_outputs(spec.kind, est, self.model, d) for d in gait.domains]
-        laws = [domain_law(spec.kind, est, self.model, d, o, spec.torque_limit)
+        self.blend = blend
+        laws = [domain_law(spec.kind, est, self.model, d, o, spec.torque_limit,
+                           blend * d.duration)
                 for d, o in zip(gait.domains, self.outputs)]
         n = robot.n
         torso = float(np.mean(np.concatenate([
@@ -171,6 +179,19 @@ class CycleLoop:
         self.build_time_s = time.perf_counter() - t0
 
     # ------------------------------------------------------------------ run
+    def period_call(self, i: int, offset: np.ndarray):
+        """Domain i's compiled period with its entry offset bound:
+        ``(x, s, tau, dt, gains) -> outputs``."""
+        return lambda x, s, tau, dt, gains: self._period[i](x, s, tau, dt, gains, offset)
+
+    def entry_offset(self, i: int, x: np.ndarray) -> np.ndarray:
+        """(y, ẏ) of domain i's outputs at its start in state x (zeros without blending)."""
+        k = len(self.outputs[i].H)
+        if self.blend <= 0:
+            return np.zeros(2 * k)
+        out = self._period[i](x, np.zeros(k), 0.0, 0.0, self.gains, np.zeros(2 * k))
+        return np.r_[out[3], out[5]]
+
     def run(self, steps: int | None = None, start: tuple | None = None) -> CycleRun:
         """Walk or run ``steps`` cycles (default the settings') from ``start`` = (z, ż) at
         the first domain's start (default the reference's); never raises for a fall."""
@@ -182,6 +203,7 @@ class CycleLoop:
         x = np.r_[np.asarray(z0, float), np.asarray(dz0, float)]
         i, tau, t, done = 0, 0.0, 0.0, 0
         s = np.zeros(len(self.outputs[0].H))
+        off = self.entry_offset(0, x)
         T, X, U, DOM, ERR = [], [], [], [], []
         transitions, starts = [], [(x[:nf].copy(), x[nf:].copy())]
         fell, reason, completed_until = False, "", 0.0
@@ -189,7 +211,7 @@ class CycleLoop:
         while done < steps:
             d = g.domains[i]
             k_out = len(self.outputs[i].H)
-            Xc, Sc, TAUc, OUT = self._chunk[i](x, s, tau, self.gains)
+            Xc, Sc, TAUc, OUT = self._chunk[i](x, s, tau, self.gains, off)
             Xc, Sc, OUT = (a.reshape(-1, K, order="F") for a in (Xc, Sc, OUT))
             TAUc = TAUc.reshape(1, K)
             ev = OUT[m + k_out:]
@@ -208,12 +230,12 @@ class CycleLoop:
             if upto:
                 x, s, tau, t = Xc[:, upto - 1], Sc[:, upto - 1], float(TAUc[0, upto - 1]), \
                     float(tk[-1])
-            kind, dt = locate(self._period[i], x, s, tau, self.gains, Tf, self.settings,
-                              late_at)
+            period = self.period_call(i, off)
+            kind, dt = locate(period, x, s, tau, self.gains, Tf, self.settings, late_at)
             if kind != "guard":
                 fell, reason = True, _fall_reason(kind, d, t + dt)
                 break
-            xe = self._period[i](x, s, tau, dt, self.gains)[0]
+            xe = period(x, s, tau, dt, self.gains)[0]
             t += dt
             nxt = (i + 1) % len(g.domains)
             out: EdgeOutcome = apply_edge(self._edge[i], d, xe, self.settings.friction,
@@ -229,6 +251,7 @@ class CycleLoop:
                 fell, reason = True, f"{out.reason} at t = {t:.3f} s"
                 break
             x, s, tau, i = out.x, np.zeros(len(self.outputs[nxt].H)), 0.0, nxt
+            off = self.entry_offset(i, x)
             if i == 0:
                 done += 1
                 completed_until = t

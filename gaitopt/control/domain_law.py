@@ -51,7 +51,7 @@ from gaitopt.control.domain_dynamics import affine_dynamics, is_pinned
 from gaitopt.model.floating import FloatingModel
 
 #: Degree of an HZD domain's virtual-constraint polynomials.
-HZD_DEGREE = 6
+HZD_DEGREE = 10
 
 
 @dataclass(frozen=True)
@@ -167,20 +167,41 @@ def _outputs(fm, robot, d, out: DomainOutputs, ref, z, dz, F, G):
     return y, dy, a, ca.mtimes(Jy, G)
 
 
+def _blend(tau, T_b: float, e0, de0):
+    """b, ḃ, b̈ of the post-reset correction b(τ) = (e0 + ė0 τ) w(τ/T_b), w the quintic
+    from 1 to 0 with w' = w'' = 0 at both ends (zero from T_b on; none if T_b = 0)."""
+    if T_b <= 0:
+        zero = ca.SX.zeros(e0.shape[0])
+        return zero, zero, zero
+    sg = ca.fmin(tau / T_b, 1.0)
+    w = 1 - 10 * sg ** 3 + 15 * sg ** 4 - 6 * sg ** 5
+    w1 = (-30 * sg ** 2 + 60 * sg ** 3 - 30 * sg ** 4) / T_b
+    w2 = (-60 * sg + 180 * sg ** 2 - 120 * sg ** 3) / T_b ** 2
+    p = e0 + de0 * tau
+    return p * w, de0 * w + p * w1, 2 * de0 * w1 + p * w2
+
+
 def domain_law(kind: str, robot_est, fm_est: FloatingModel, d: DomainGait,
-               out: DomainOutputs, torque_limit: float = float("inf")) -> ca.Function:
-    """``law_<domain>(z, dz, s, z_d, dz_d, ddz_d, u_d, gains) -> (u, ds, y)`` on the
-    estimated model (the reference's sample at the period's start; hzd_io reads u_d only):
-    the
-    torques of every motor (zero where the domain has none), the SMC integral's rate
-    (= y) and the outputs; ``gains`` as :func:`gaitopt.control.laws.gain_vector` (λ, α,
-    η_0..; hzd_io: K_P, K_D, ε, ...)."""
+               out: DomainOutputs, torque_limit: float = float("inf"),
+               blend: float = 0.0) -> ca.Function:
+    """``law_<domain>(z, dz, s, z_d, dz_d, ddz_d, u_d, tau, offset, gains) -> (u, ds, y,
+    dy)`` on the estimated model (the reference's sample at the period's start; hzd_io
+    reads u_d only): the torques of every motor (zero where the domain has none), the SMC
+    integral's rate, the outputs' errors y and ẏ; ``gains`` as
+    :func:`gaitopt.control.laws.gain_vector` (λ, α, η_0..; hzd_io: K_P, K_D, ε, ...).
+
+    ``offset`` = (y, ẏ) at the domain's start: with ``blend`` > 0 the law drives y to the
+    correction b(τ) (:func:`_blend`, over the first ``blend`` seconds) instead of to 0, so
+    that the error a reset leaves is removed smoothly rather than by a torque step (Morris
+    and Grizzle's correction of the virtual constraints after an impact); y itself is the
+    true error, and the tracking metric is of it."""
     nf, m = fm_est.nf, fm_est.input_matrix.shape[1]
     k = len(out.H)
     z, dz = ca.SX.sym("z", nf), ca.SX.sym("dz", nf)
-    s_int = ca.SX.sym("s", k)
+    s_int, tau, offset = ca.SX.sym("s", k), ca.SX.sym("tau"), ca.SX.sym("offset", 2 * k)
     ref = [ca.SX.sym(name, nf) for name in ("z_d", "dz_d", "ddz_d")] + [ca.SX.sym("u_d", m)]
     gains = ca.SX.sym("gains", 2 + robot_est.n)
+    b, db, ddb = _blend(tau, blend, offset[:k], offset[k:])
     n = robot_est.n
     B = np.asarray(robot_est.input_matrix, float)[:, list(out.motors)]
     thesis = (out.phase == "time" and is_pinned(d.contacts, d.locks) and k == n
@@ -190,7 +211,7 @@ def domain_law(kind: str, robot_est, fm_est: FloatingModel, d: DomainGait,
         y, dy = x - ref[0][:n], dx - ref[1][:n]
         lam = gains[0]
         tau_hat = (ca.mtimes(robot_est.mass_matrix(x),
-                             ref[2][:n] - 2 * lam * dy - lam ** 2 * y)
+                             ref[2][:n] + ddb - 2 * lam * (dy - db) - lam ** 2 * (y - b))
                    + robot_est.bias(x, dx) + robot_est.gravity(x))
         ua = ca.mtimes(ca.DM(np.linalg.inv(B)), tau_hat)
     else:
@@ -199,10 +220,10 @@ def domain_law(kind: str, robot_est, fm_est: FloatingModel, d: DomainGait,
         A = A[:, list(out.motors)]
         if kind == "hzd_io":
             kp, kd, eps = gains[0], gains[1], gains[2]
-            v = -kd / eps * dy - kp / eps ** 2 * y
+            v = ddb - kd / eps * (dy - db) - kp / eps ** 2 * (y - b)
         else:
             lam = gains[0]
-            v = -2 * lam * dy - lam ** 2 * y
+            v = ddb - 2 * lam * (dy - db) - lam ** 2 * (y - b)
         u_ref = ref[3][list(out.motors)]
         rhs = v - a - ca.mtimes(A, u_ref)
         ua = u_ref + (ca.solve(A, rhs) if k == len(out.motors) else ca.mtimes(
@@ -211,7 +232,7 @@ def domain_law(kind: str, robot_est, fm_est: FloatingModel, d: DomainGait,
         alpha, eta = gains[1], gains[2:]
         Habs = np.abs(out.H)
         eta_out = ca.mtimes(ca.DM(Habs / Habs.sum(axis=1, keepdims=True)), eta)
-        r = dy + 2 * gains[0] * y + gains[0] ** 2 * s_int
+        r = (dy - db) + 2 * gains[0] * (y - b) + gains[0] ** 2 * s_int
         ua = ua - ca.mtimes(ca.DM(np.linalg.pinv(B) @ out.H.T), eta_out * ca.tanh(alpha * r))
     if np.isfinite(torque_limit):
         ua = ca.fmin(ca.fmax(ua, -torque_limit), torque_limit)
@@ -219,7 +240,6 @@ def domain_law(kind: str, robot_est, fm_est: FloatingModel, d: DomainGait,
     for j, mot in enumerate(out.motors):
         u[mot] = ua[j]
     return ca.Function(f"law_{ident(d.name)}",
-                       [z, dz, s_int, *ref, gains], [u, y, y],
-                       ["z", "dz", "s", "z_d", "dz_d", "ddz_d", "u_d", "gains"],
-                       ["u", "ds", "y"],
-                       {"cse": True})
+                       [z, dz, s_int, *ref, tau, offset, gains], [u, y - b, y, dy],
+                       ["z", "dz", "s", "z_d", "dz_d", "ddz_d", "u_d", "tau", "offset",
+                        "gains"], ["u", "ds", "y", "dy"], {"cse": True})

@@ -1,7 +1,7 @@
 """One domain's control period and a chunk of periods, as CasADi Functions (compiled to C)::
 
-    period(x, s, tau, dt, gains) -> (x_next, s_next, u, y, events)
-    chunk(x, s, tau, gains) -> (X, S, TAU, OUT)                 (K periods of T_f)
+    period(x, s, tau, dt, gains, offset) -> (x_next, s_next, u, y, events, dy)
+    chunk(x, s, tau, gains, offset) -> (X, S, TAU, OUT)         (K periods of T_f)
 
 x = (z, ż) in floating coordinates (:mod:`gaitopt.model.floating`), s the sliding-mode
 integral of the outputs, τ the time since the domain began.  ``period`` samples the
@@ -45,11 +45,11 @@ def domain_period(robot, fm: FloatingModel, d: DomainGait, law: ca.Function,
     ``torso_angle`` is the torso's angle less ``torso_reference`` (the reference's mean)."""
     nf, n = fm.nf, fm.n
     x, tau, dt = ca.MX.sym("x", 2 * nf), ca.MX.sym("tau"), ca.MX.sym("dt")
-    s = ca.MX.sym("s", len(out.H))
+    s, offset = ca.MX.sym("s", len(out.H)), ca.MX.sym("offset", 2 * len(out.H))
     gains = ca.MX.sym("gains", law.size1_in(law.n_in() - 1))
     reference = domain_reference_function(d)
     zd, dzd, ddzd, ud = reference(tau)
-    u, ds, y = law(x[:nf], x[nf:], s, zd, dzd, ddzd, ud, gains)
+    u, ds, y, dy = law(x[:nf], x[nf:], s, zd, dzd, ddzd, ud, tau, offset, gains)
     fd = plant_dynamics(robot, fm, d.contacts, d.locks)
     weight = fm.total_mass * robot.g
 
@@ -94,10 +94,10 @@ def domain_period(robot, fm: FloatingModel, d: DomainGait, law: ca.Function,
                         ca.mmin(ca.vertcat(*margin)), hip,
                         robot.torso_angle(xn) - torso_reference)
     name = ident(d.name)
-    return ca.Function(f"domain_period_{name}", [x, s, tau, dt, gains],
-                       [xk, s + dt * ds, u, y, events],
-                       ["x", "s", "tau", "dt", "gains"],
-                       ["x_next", "s_next", "u", "y", "events"])
+    return ca.Function(f"domain_period_{name}", [x, s, tau, dt, gains, offset],
+                       [xk, s + dt * ds, u, y, events, dy],
+                       ["x", "s", "tau", "dt", "gains", "offset"],
+                       ["x_next", "s_next", "u", "y", "events", "dy"])
 
 
 def domain_chunk(period: ca.Function, control_period: float, periods: int) -> ca.Function:
@@ -106,12 +106,14 @@ def domain_chunk(period: ca.Function, control_period: float, periods: int) -> ca
     nx, ns = period.size1_in(0), period.size1_in(1)
     acc = ca.MX.sym("acc", nx + ns + 1)
     gains = ca.MX.sym("gains", period.size1_in(4))
-    xn, sn, u, y, ev = period(acc[:nx], acc[nx:nx + ns], acc[-1], control_period, gains)
-    one = ca.Function(f"{period.name()}_one", [acc, gains],
+    offset = ca.MX.sym("offset", period.size1_in(5))
+    xn, sn, u, y, ev, _ = period(acc[:nx], acc[nx:nx + ns], acc[-1], control_period, gains,
+                                 offset)
+    one = ca.Function(f"{period.name()}_one", [acc, gains, offset],
                       [ca.vertcat(xn, sn, acc[-1] + control_period), ca.vertcat(u, y, ev)])
     many = one.mapaccum(f"{period.name()}_many", periods)
     x, s, tau = ca.MX.sym("x", nx), ca.MX.sym("s", ns), ca.MX.sym("tau")
-    acc_all, out = many(ca.vertcat(x, s, tau), gains)
-    return ca.Function(f"{period.name()}_chunk", [x, s, tau, gains],
+    acc_all, out = many(ca.vertcat(x, s, tau), gains, offset)
+    return ca.Function(f"{period.name()}_chunk", [x, s, tau, gains, offset],
                        [acc_all[:nx, :], acc_all[nx:nx + ns, :], acc_all[-1, :], out],
-                       ["x", "s", "tau", "gains"], ["X", "S", "TAU", "OUT"])
+                       ["x", "s", "tau", "gains", "offset"], ["X", "S", "TAU", "OUT"])
