@@ -88,7 +88,7 @@ def test_the_law_linearises_the_outputs_exactly(name, i):
     dz = d.dz[k] + np.r_[rng.normal(scale=0.1, size=n), 0, 0]
     ref = (d.z[k], d.dz[k], d.ddz[k], d.u[k])
     gains = np.r_[lam, 0.2, np.zeros(n)]
-    k2 = 2 * len(out.H)
+    k2 = 2 * len(out.H) + 1
     u, _, y, _ = (np.array(v).ravel() for v in law(z, dz, np.zeros(len(out.H)), *ref, 0.0,
                                                    np.zeros(k2), gains))
     ddz, _ = plant(z, dz, u)
@@ -154,6 +154,18 @@ def test_the_thesis_robot_runs_under_computed_torque_with_40_percent_model_error
     assert stiff.fell and stiff.steps_completed < 3
 
 
+def test_the_thesis_robot_runs_under_sliding_mode_with_40_percent_model_errors():
+    from gaitopt.control import Uncertainty
+    robot, nlp, gait = _solved("thesis-run-control")
+    spec = load_controller(resolve("smc-run", "controllers"))
+    assert spec.uncertainty.name == "40"
+    loop = CycleLoop(robot, spec, gait, Uncertainty.case("40"))
+    assert np.all(loop.eta > 0)
+    run = loop.run(40)
+    assert not run.fell, run.fall_reason
+    _check_transitions(loop, run)
+
+
 @pytest.mark.slow
 def test_rabbits_fully_actuated_variant_runs_under_computed_torque():
     robot, nlp, gait = _solved("rabbit-run-ankle")
@@ -167,13 +179,23 @@ def test_rabbits_fully_actuated_variant_runs_under_computed_torque():
 def test_the_thesis_robot_walks_with_double_support_from_the_cli(tmp_path):
     out = tmp_path / "W"
     subprocess.run([sys.executable, "-m", "gaitopt", "simulate", "ctc", "--gait",
-                    "thesis-walk-double-support-control", "--steps", "20", "--out", str(out), "-q"],
-                   check=True)
+                    "thesis-walk-double-support-control", "--steps", "20", "--out", str(out), "-q",
+                    "--gif"], check=True)
     s = json.loads((out / "summary.json").read_text())
     assert s["steps_completed"] == 20 and not s["fell"]
     assert [t["kind"] for t in s["transitions"]] == ["touchdown", "lift_off"] * 20
     assert {"t", "from", "to", "kind", "step"} <= set(s["transitions"][0])
-    assert (out / "run.png").is_file() and (out / "run.npz").is_file()
+    assert all((out / f).is_file() for f in ("run.png", "run.npz", "run.gif"))
+
+
+@pytest.mark.slow
+def test_stability_of_the_running_orbit_from_the_cli(tmp_path):
+    out = tmp_path / "S"
+    subprocess.run([sys.executable, "-m", "gaitopt", "stability", "ctc-run", "--gait",
+                    "thesis-run-control", "--out", str(out), "-q"], check=True)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["stable"] and s["spectral_radius"] < 1 and s["fixed_point_residual"] < 1e-10
+    assert len(s["multipliers"]) == 10 and (out / "stability.npz").is_file()
 
 
 def test_an_underactuated_robot_is_refused_computed_torque():

@@ -82,6 +82,8 @@ class CycleMap:
         self.index = np.r_[np.arange(self.n), self.nf + np.arange(self.n)]
         self._period_jac = [self._jacobian_of_period(p) for p in loop.symbolic_periods]
         self._edge_jac = [self._jacobian_of_edge(e) for e in loop.edges]
+        xs = ca.MX.sym("x", 2 * self.nf)
+        self._com_x_jac = ca.Function("com_x_jac", [xs], [ca.jacobian(loop.com_x(xs), xs)])
 
     @staticmethod
     def _jacobian_of_edge(edge: ca.Function) -> ca.Function:
@@ -99,7 +101,8 @@ class CycleMap:
         return ca.Function(f"{period.name()}_sens", [x, s, tau, dt, gains, off],
                            [ca.jacobian(out, inp), ca.jacobian(out, dt),
                             ca.jacobian(ev[0], inp), ca.jacobian(ev[0], dt),
-                            ca.jacobian(ca.vertcat(y, dy), x)])
+                            ca.jacobian(ca.vertcat(y, dy), x),
+                            ca.jacobian(ca.vertcat(y, dy), off)[:, -1]])
 
     def full_state(self, xi: np.ndarray) -> np.ndarray:
         """The section's floating state of ξ: the base at the origin, at rest."""
@@ -121,10 +124,12 @@ class CycleMap:
             off = loop.entry_offset(i, x)
             period = loop.period_call(i, off)
             jac = lambda *a: [np.array(v) for v in self._period_jac[i](*a, off)]
-            if derivatives:         # (x, s, offset): the offset is (y, ẏ) at the entry
-                dO = jac(x, s, 0.0, 0.0, loop.gains)[4] if loop.blend > 0 else \
-                    np.zeros((2 * k, 2 * nf))
-                Ms = np.vstack([M, np.zeros((k, M.shape[1])), dO @ M])
+            if derivatives:         # (x, s, offset): the offset is (y, ẏ, θ) at the entry
+                J0 = jac(x, s, 0.0, 0.0, loop.gains)
+                dth = (np.array(self._com_x_jac(x)) if loop.outputs[i].phase == "com"
+                       else np.zeros((1, 2 * nf)))
+                dO = J0[4] + J0[5] @ dth if loop.blend > 0 else np.zeros((2 * k, 2 * nf))
+                Ms = np.vstack([M, np.zeros((k, M.shape[1])), dO @ M, dth @ M])
             late_at = 10 * d.duration + 1.0
             while True:
                 xn, sn, _, _, ev, _ = period(x, s, tau, Tf, loop.gains)
@@ -155,11 +160,11 @@ class CycleMap:
                     # moved the force through zero): the instant does not move with the state
                     M = np.array(self._edge_jac[i](xe)) @ Ms[:2 * nf]
                 elif derivatives:
-                    Jx, Jt, gx, gt, _ = jac(x, s, tau, dt, loop.gains)
+                    Jx, Jt, gx, gt = jac(x, s, tau, dt, loop.gains)[:4]
                     ddt = -(gx @ Ms) / float(np.ravel(gt)[0])
                     M = (Jx @ Ms + Jt @ ddt)[:2 * nf]
                     M = np.array(self._edge_jac[i](xe)) @ M
-                x = loop._edge[i](xe)[0]
+                x = loop.edge_calls[i](xe)[0]
                 t += dt
                 break
         step = float(x[self.n])                   # the base moved to the new stance foot

@@ -6,7 +6,8 @@ a replayed schedule (IDAS); walk-0.4m build and solve (compiled NLP vs in-proces
 casadi.Opti, as MX and expanded to SX); ten steps of sliding-mode walking (compiled closed loop
 vs a NumPy + scipy.integrate.solve_ivp loop); one controller evaluation in generated C;
 a robustness study serially and on two Dask workers; a 13-speed sweep against one cold
-solve.
+solve; the closed loop over a cycle of domains (running, double support) and one stability
+analysis of the running orbit.
 """
 from __future__ import annotations
 
@@ -316,6 +317,29 @@ def _bench_sweep(row: _Rows, model, P) -> None:
     row("13-speed sweep in cold solves (target < 5)", total / cold, "x")
 
 
+def _bench_cycle(row: _Rows, P, C) -> None:
+    """The hybrid loop over a cycle of domains: the thesis robot running (computed torque,
+    T_f = 1 ms, 40 steps) and walking with double support (20 steps), medians of 7 runs of
+    one built loop; one stability analysis of the running orbit."""
+    from gaitopt.analysis.cycle_map import analyse_cycle
+    from gaitopt.app.cycle_sim import solve_reference
+    from gaitopt.control import load_controller
+    from gaitopt.control.cycle_loop import CycleLoop
+    for name, ctl, steps in (("thesis-run-control", "ctc-run", 40),
+                             ("thesis-walk-double-support-control", "ctc", 20)):
+        row.say(f"the closed loop over domains: {name}")
+        robot, _, gait = solve_reference(str(P / f"{name}.toml"))
+        loop = CycleLoop(robot, load_controller(C / f"{ctl}.toml"), gait)
+        runs = [loop.run(steps) for _ in range(7)]
+        row(f"{name} under {ctl}, real-time factor ({runs[0].steps_completed} steps, "
+            f"T_f = {loop.spec.control_period * 1e3:g} ms)",
+            float(np.median([r.realtime_factor for r in runs])), "x")
+        if name == "thesis-run-control":
+            times = [analyse_cycle(loop, fd_step=None).wall_time_s for _ in range(3)]
+            row("one stability analysis of the running orbit (settle, Newton, multipliers)",
+                float(np.median(times)), "s")
+
+
 def run_bench(progress: Callable[[str], None] | None = None) -> dict:
     """Time the hot paths, each beside a reference implementation in the same run."""
     from gaitopt.app.reproduce import repo_dir
@@ -329,6 +353,7 @@ def run_bench(progress: Callable[[str], None] | None = None) -> dict:
     walk_ref = _bench_walking(row, model, P, C)
     _bench_robustness(row, walk_ref, C)
     _bench_sweep(row, model, P)
+    _bench_cycle(row, P, C)
     import datetime
     import os
     return {"rows": row.rows, "machine": {"cores": os.cpu_count(),

@@ -252,7 +252,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     settings, steps = simulation_settings(args), requested_steps(args)
     out = io.check_output_location(args.out)
     progress = Progress(args.quiet)
-    if cycle_sim.simulate_cycle(spec, args.gait, unc, out, steps, settings, progress):
+    if cycle_sim.simulate_cycle(spec, args.gait, unc, out, steps, settings, progress, args.gif):
         return 0
     gait = load_reference_gait(resolve(args.gait, "problems"), progress)
     check_controller_gait([spec], gait, args.gait)

@@ -121,6 +121,22 @@ def sweep_figure(rows: list[dict], title: str = "") -> Figure:
     return fig
 
 
+def animation_axes(title: str):
+    """A stick figure's frame for an animation: (figure, axes, the stance leg's and torso's
+    line, the swing leg's line, the caption)."""
+    fig = Figure(figsize=(7, 3.2))
+    ax = fig.add_subplot()
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_aspect("equal")
+    ax.set_ylim(-0.05, 1.5)
+    ax.set_xlabel("x [m]")
+    stance, = ax.plot([], [], "-o", color="C0", lw=2, ms=3)
+    swing, = ax.plot([], [], "--o", color="C3", lw=2, ms=3)
+    label = ax.text(0.02, 0.9, "", transform=ax.transAxes, fontsize=8)
+    ax.set_title(title, fontsize=10)
+    return fig, ax, stance, swing, label
+
+
 def cycle_animation(nlp, sol, path, cycles: int = 4, fps: int = 25) -> None:
     """Animated GIF of ``cycles`` cycles in real time (Pillow writer): the robot in the
     world frame, the domain's name on every frame (the flight visible as both feet off
@@ -135,17 +151,9 @@ def cycle_animation(nlp, sol, path, cycles: int = 4, fps: int = 25) -> None:
     period = sum(v["T"] for v in sol.values)
     frames = [(c, float(tt)) for c in range(cycles)
               for tt in np.arange(0.0, period, 1.0 / fps)]
-    fig = Figure(figsize=(7, 3.2))
-    ax = fig.add_subplot()
-    ax.axhline(0, color="k", lw=0.8)
-    ax.set_aspect("equal")
-    ax.set_ylim(-0.05, 1.5)
-    ax.set_xlabel("x [m]")
+    fig, ax, stance, swing, label = animation_axes(f"{nlp.spec.name}: "
+                                                   f"{stride / period:.2f} m/s")
     legs = leg_points(robot)
-    stance, = ax.plot([], [], "-o", color="C0", lw=2, ms=3)
-    swing, = ax.plot([], [], "--o", color="C3", lw=2, ms=3)
-    label = ax.text(0.02, 0.9, "", transform=ax.transAxes, fontsize=8)
-    ax.set_title(f"{nlp.spec.name}: {stride / period:.2f} m/s", fontsize=10)
 
     def draw(frame):
         c, tt = frame

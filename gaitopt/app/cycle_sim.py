@@ -7,7 +7,8 @@ walking ``simulate`` that apply: ``controller``, ``uncertainty``, ``steps_comple
 ``fell``, ``fell_in_step``, ``fall_reason``, ``mean_tracking_error``, ``metrics_valid``,
 ``realtime_factor``, ``simulated_time_s``; and ``transitions``: [{t, from, to, kind,
 step, impulse or force, feet_velocity}]), ``run.npz`` (t, z, dz, u, domain, error) and
-``run.png`` (the domains on the time axis, the feet's heights and the tracking error).
+``run.png`` (the domains on the time axis, the feet's heights and the tracking error) and
+with ``--gif`` ``run.gif`` (the first seconds in real time, the flight visible).
 """
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ def solve_reference(path: str, progress=None):
 
 
 def run_cycle_simulation(spec, gait_path: str, uncertainty, out: Path, steps, settings,
-                         progress=None) -> dict:
+                         progress=None, gif: bool = False) -> dict:
     """Solve the cycle, run the loop, write the folder's files; the summary."""
     from gaitopt.control.cycle_loop import CycleLoop
     robot, nlp, gait = solve_reference(gait_path, progress)
@@ -72,6 +73,8 @@ def run_cycle_simulation(spec, gait_path: str, uncertainty, out: Path, steps, se
     io.write_npz(out / "run.npz", t=run.t, z=run.z, dz=run.dz, u=run.u, domain=run.domain,
                  error=run.error)
     io.save_figure(run_figure(loop, run, f"{spec.name} on {gait.name}"), out / "run.png")
+    if gif:
+        run_animation(loop, run, out / "run.gif", f"{spec.name} on {gait.name}")
     io.write_json(out / "summary.json", s)
     return s
 
@@ -117,7 +120,7 @@ def run_figure(loop, run, title: str):
 
 
 def simulate_cycle(spec, gait_path, uncertainty, out: Path, steps, settings,
-                   progress) -> bool:
+                   progress, gif: bool = False) -> bool:
     """``simulate``'s branch for a cycle problem (``gait_path``: ``--gait``, a file or a
     built-in name; False: the gait is not a cycle problem)."""
     from gaitopt.app.cycle import is_cycle_problem
@@ -127,7 +130,7 @@ def simulate_cycle(spec, gait_path, uncertainty, out: Path, steps, settings,
         return False
     with io.result_folder(out) as tmp:
         s = run_cycle_simulation(spec, gait_path, uncertainty, tmp, steps, settings,
-                                 progress)
+                                 progress, gif)
     progress.done()
     print_run(s, out)
     return True
@@ -192,3 +195,32 @@ def print_run(s: dict, out) -> None:
           f"{' (of the completed steps)' if s['fell'] else ''}, transitions "
           + ", ".join(f"{v} {k}" for k, v in kinds.items())
           + f", real-time factor {s['realtime_factor']:.0f}; results in {out}/")
+
+
+def run_animation(loop, run, path: Path, title: str, seconds: float = 3.0,
+                  fps: int = 25) -> None:
+    """The run's first ``seconds`` as an animated GIF in real time (Pillow writer): the
+    robot in the world frame from the plant's own states, the domain's name on every frame
+    (in flight both feet are off the ground)."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    from gaitopt.app.cycle_plots import animation_axes, leg_points
+    robot, names = loop.robot, [d.name for d in loop.gait.domains]
+    end = min(seconds, run.simulated_time_s)
+    frames = [float(tt) for tt in np.arange(0.0, end, 1.0 / fps)] or [0.0]
+    fig, ax, stance, swing, label = animation_axes(title)
+    legs = leg_points(robot)
+
+    def draw(tt):
+        i = min(int(np.searchsorted(run.t, tt)), len(run.t) - 1) if len(run.t) else 0
+        z = run.z[i] if len(run.t) else loop.gait.start_z
+        P = np.array(robot.joint_positions(z[:robot.n])) + z[robot.n:, None]
+        stance.set_data(P[0, legs[0]], P[1, legs[0]])
+        swing.set_data(P[0, legs[1]], P[1, legs[1]])
+        ax.set_xlim(P[0].mean() - 1.5, P[0].mean() + 1.5)
+        dom = names[int(run.domain[i])] if len(run.t) else names[0]
+        label.set_text(f"t = {tt:.2f} s, {dom}")
+        return stance, swing, label
+
+    FuncAnimation(fig, draw, frames=frames, blit=False).save(str(path),
+                                                             writer=PillowWriter(fps=fps))

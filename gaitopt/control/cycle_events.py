@@ -39,10 +39,10 @@ def _margins(ev: np.ndarray, tau, settings, late_at: float) -> dict[str, np.ndar
 def first_event(ev: np.ndarray, tau: np.ndarray, settings, late_at: float) -> int | None:
     """The index of the first period (columns of ``ev``, τ after each) in which any check
     trips, or None."""
-    tripped = np.zeros(ev.shape[1], bool)
-    for margin in _margins(ev, tau, settings, late_at).values():
-        tripped |= margin <= 0
-    hits = np.nonzero(tripped)[0]
+    low = np.array([0.0, -GROUND_TOL, 0.0, 0.0, settings.min_hip_height])[:, None]
+    tripped = ((ev[:5] <= low).any(axis=0) | (np.abs(ev[5]) >= settings.max_torso_tilt)
+               | (np.asarray(tau) >= late_at))          # = any margin of _margins <= 0
+    hits = np.flatnonzero(tripped)
     return int(hits[0]) if len(hits) else None
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
 from gaitopt.control.cycle_events import (EdgeOutcome, apply_edge, edge_function, first_event,
@@ -39,6 +40,8 @@ from gaitopt.core.cycle_gait import CycleGait
 from gaitopt.core.errors import SpecError
 from gaitopt.model.floating import FloatingModel
 
+#: Control periods of a chunk near a domain's planned end.
+SHORT_CHUNK = 16
 #: The share of a domain over which the error a reset leaves is blended out
 #: (:func:`~gaitopt.control.domain_law.domain_law`'s ``blend``).
 BLEND = 0.3
@@ -163,8 +166,10 @@ class CycleLoop:
         periods = [domain_period(robot, self.plant, d, law, o, self.substeps, s.friction, torso)
                    for d, law, o in zip(gait.domains, laws, self.outputs)]
         chunks = [domain_chunk(p, spec.control_period, s.chunk) for p in periods]
+        self.short = min(SHORT_CHUNK, s.chunk)
+        shorts = [domain_chunk(p, spec.control_period, self.short, "_short") for p in periods]
         self.edges = [edge_function(self.plant, d) for d in gait.domains]
-        fns = periods + chunks + self.edges
+        fns = periods + chunks + self.edges + shorts
         self.compiled = False
         if s.compile and codegen.find_compiler() is not None:
             lib = codegen.compile_functions(fns, "cycle_loop")
@@ -174,7 +179,12 @@ class CycleLoop:
         self.period_fns, self.chunk_fns = fns[:nd], fns[nd:2 * nd]
         self._period = [codegen.BufferedCall(f) for f in self.period_fns]
         self._chunk = [codegen.BufferedCall(f) for f in self.chunk_fns]
-        self._edge = [codegen.BufferedCall(f) for f in fns[2 * nd:]]
+        # the resets, compiled: public, the cycle map (analysis.cycle_map) steps through them
+        self.edge_calls = [codegen.BufferedCall(f) for f in fns[2 * nd:3 * nd]]
+        self._short = [codegen.BufferedCall(f) for f in fns[3 * nd:]]
+        xs = ca.SX.sym("x", 2 * self.model.nf)
+        self.com_x = ca.Function("com_x", [xs], [self.model.com(xs[:self.model.nf])[0]])
+        self._com_x = codegen.BufferedCall(self.com_x)
         self.symbolic_periods = periods
         self.build_time_s = time.perf_counter() - t0
 
@@ -185,12 +195,16 @@ class CycleLoop:
         return lambda x, s, tau, dt, gains: self._period[i](x, s, tau, dt, gains, offset)
 
     def entry_offset(self, i: int, x: np.ndarray) -> np.ndarray:
-        """(y, ẏ) of domain i's outputs at its start in state x (zeros without blending)."""
+        """(y, ẏ, θ) at domain i's start in state x: its outputs' errors (zeros without
+        blending) and the COM's x by the controller's model (a flight's phase origin)."""
         k = len(self.outputs[i].H)
+        theta = (float(np.ravel(self._com_x(x)[0])[0]) if self.outputs[i].phase == "com"
+                 else 0.0)
         if self.blend <= 0:
-            return np.zeros(2 * k)
-        out = self._period[i](x, np.zeros(k), 0.0, 0.0, self.gains, np.zeros(2 * k))
-        return np.r_[out[3], out[5]]
+            return np.r_[np.zeros(2 * k), theta]
+        out = self._period[i](x, np.zeros(k), 0.0, 0.0, self.gains,
+                              np.r_[np.zeros(2 * k), theta])
+        return np.r_[out[3], out[5], theta]
 
     def run(self, steps: int | None = None, start: tuple | None = None) -> CycleRun:
         """Walk or run ``steps`` cycles (default the settings') from ``start`` = (z, ż) at
@@ -211,7 +225,11 @@ class CycleLoop:
         while done < steps:
             d = g.domains[i]
             k_out = len(self.outputs[i].H)
-            Xc, Sc, TAUc, OUT = self._chunk[i](x, s, tau, self.gains, off)
+            # near the domain's planned end, short chunks: less work past the guard
+            near = d.duration - tau < (self.settings.chunk - self.short) * Tf
+            K = self.short if near else self.settings.chunk
+            Xc, Sc, TAUc, OUT = (self._short if near else self._chunk)[i](x, s, tau,
+                                                                          self.gains, off)
             Xc, Sc, OUT = (a.reshape(-1, K, order="F") for a in (Xc, Sc, OUT))
             TAUc = TAUc.reshape(1, K)
             ev = OUT[m + k_out:]
@@ -238,7 +256,7 @@ class CycleLoop:
             xe = period(x, s, tau, dt, self.gains)[0]
             t += dt
             nxt = (i + 1) % len(g.domains)
-            out: EdgeOutcome = apply_edge(self._edge[i], d, xe, self.settings.friction,
+            out: EdgeOutcome = apply_edge(self.edge_calls[i], d, xe, self.settings.friction,
                                           self.plant.total_mass)
             transitions.append({"t": t, "from": d.name, "to": g.domains[nxt].name,
                                 "kind": out.kind, "step": done + 1, **out.record})

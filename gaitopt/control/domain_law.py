@@ -147,8 +147,10 @@ def domain_outputs(kind: str, robot, fm: FloatingModel, d: DomainGait) -> Domain
                          float(np.abs(fit - Y).max()))
 
 
-def _outputs(fm, robot, d, out: DomainOutputs, ref, z, dz, F, G):
-    """y, ẏ, a, A of the domain's outputs (ÿ = a + A u); ``ref`` = (z_d, ż_d, z̈_d)."""
+def _outputs(fm, robot, d, out: DomainOutputs, ref, z, dz, F, G, theta_entry=None):
+    """y, ẏ, a, A of the domain's outputs (ÿ = a + A u); ``ref`` = (z_d, ż_d, z̈_d).
+    A flight's phase variable (the COM's x) is measured from its value at the domain's
+    entry, ``theta_entry`` (the hip's, in contact, from the contact foot: shift-free)."""
     n = fm.n
     H = ca.DM(out.H)
     if out.phase == "time":
@@ -157,7 +159,10 @@ def _outputs(fm, robot, d, out: DomainOutputs, ref, z, dz, F, G):
         dy = ca.mtimes(H, dz[:n] - dzd[:n])
         return y, dy, ca.mtimes(H, F[:n] - ddzd[:n]), ca.mtimes(H, G[:n, :])
     th0, th1 = out.theta
-    s = (_phase_value(fm, robot, out.phase, z, d.contacts) - th0) / (th1 - th0)
+    theta = _phase_value(fm, robot, out.phase, z, d.contacts)
+    if out.phase == "com":
+        theta = theta - theta_entry + th0
+    s = (theta - th0) / (th1 - th0)
     hd = ca.vertcat(*[sum(float(c) * s ** (len(row) - 1 - p) for p, c in enumerate(row))
                       for row in out.coefficients])
     y = ca.mtimes(H, z[:n]) - hd
@@ -190,7 +195,8 @@ def domain_law(kind: str, robot_est, fm_est: FloatingModel, d: DomainGait,
     integral's rate, the outputs' errors y and ẏ; ``gains`` as
     :func:`gaitopt.control.laws.gain_vector` (λ, α, η_0..; hzd_io: K_P, K_D, ε, ...).
 
-    ``offset`` = (y, ẏ) at the domain's start: with ``blend`` > 0 the law drives y to the
+    ``offset`` = (y, ẏ, θ) at the domain's start (θ: the COM's x, a flight's phase origin):
+    with ``blend`` > 0 the law drives y to the
     correction b(τ) (:func:`_blend`, over the first ``blend`` seconds) instead of to 0, so
     that the error a reset leaves is removed smoothly rather than by a torque step (Morris
     and Grizzle's correction of the virtual constraints after an impact); y itself is the
@@ -198,10 +204,11 @@ def domain_law(kind: str, robot_est, fm_est: FloatingModel, d: DomainGait,
     nf, m = fm_est.nf, fm_est.input_matrix.shape[1]
     k = len(out.H)
     z, dz = ca.SX.sym("z", nf), ca.SX.sym("dz", nf)
-    s_int, tau, offset = ca.SX.sym("s", k), ca.SX.sym("tau"), ca.SX.sym("offset", 2 * k)
+    s_int, tau = ca.SX.sym("s", k), ca.SX.sym("tau")
+    offset = ca.SX.sym("offset", 2 * k + 1)
     ref = [ca.SX.sym(name, nf) for name in ("z_d", "dz_d", "ddz_d")] + [ca.SX.sym("u_d", m)]
     gains = ca.SX.sym("gains", 2 + robot_est.n)
-    b, db, ddb = _blend(tau, blend, offset[:k], offset[k:])
+    b, db, ddb = _blend(tau, blend, offset[:k], offset[k:2 * k])
     n = robot_est.n
     B = np.asarray(robot_est.input_matrix, float)[:, list(out.motors)]
     thesis = (out.phase == "time" and is_pinned(d.contacts, d.locks) and k == n
@@ -216,7 +223,7 @@ def domain_law(kind: str, robot_est, fm_est: FloatingModel, d: DomainGait,
         ua = ca.mtimes(ca.DM(np.linalg.inv(B)), tau_hat)
     else:
         F, G = affine_dynamics(robot_est, fm_est, d.contacts, d.locks, z, dz)
-        y, dy, a, A = _outputs(fm_est, robot_est, d, out, ref, z, dz, F, G)
+        y, dy, a, A = _outputs(fm_est, robot_est, d, out, ref, z, dz, F, G, offset[2 * k])
         A = A[:, list(out.motors)]
         if kind == "hzd_io":
             kp, kd, eps = gains[0], gains[1], gains[2]

@@ -44,11 +44,14 @@ def domain_period(robot, fm: FloatingModel, d: DomainGait, law: ca.Function,
     """The period Function of domain ``d`` on the true robot (module docstring);
     ``torso_angle`` is the torso's angle less ``torso_reference`` (the reference's mean)."""
     nf, n = fm.nf, fm.n
-    x, tau, dt = ca.MX.sym("x", 2 * nf), ca.MX.sym("tau"), ca.MX.sym("dt")
-    s, offset = ca.MX.sym("s", len(out.H)), ca.MX.sym("offset", 2 * len(out.H))
-    gains = ca.MX.sym("gains", law.size1_in(law.n_in() - 1))
-    reference = domain_reference_function(d)
-    zd, dzd, ddzd, ud = reference(tau)
+    # the period's arithmetic as one SX graph (the law, the plant's RK4 stages and the
+    # checks share their common subexpressions); only the reference's lookup is MX
+    x, tau, dt = ca.SX.sym("x", 2 * nf), ca.SX.sym("tau"), ca.SX.sym("dt")
+    s, offset = ca.SX.sym("s", len(out.H)), ca.SX.sym("offset", 2 * len(out.H) + 1)
+    gains = ca.SX.sym("gains", law.size1_in(law.n_in() - 1))
+    m = fm.input_matrix.shape[1]
+    zd, dzd, ddzd = (ca.SX.sym(k, nf) for k in ("z_d", "dz_d", "ddz_d"))
+    ud = ca.SX.sym("u_d", m)
     u, ds, y, dy = law(x[:nf], x[nf:], s, zd, dzd, ddzd, ud, tau, offset, gains)
     fd = plant_dynamics(robot, fm, d.contacts, d.locks)
     weight = fm.total_mass * robot.g
@@ -70,7 +73,7 @@ def domain_period(robot, fm: FloatingModel, d: DomainGait, law: ca.Function,
     lams.append(lam_end)
     feet = fm.feet(xk[:nf])
     contacts = list(d.contacts)
-    guard, free, normal, margin = ca.MX(_BIG), [ca.MX(_BIG)], [ca.MX(_BIG)], [ca.MX(_BIG)]
+    guard, free, normal, margin = ca.SX(_BIG), [ca.SX(_BIG)], [ca.SX(_BIG)], [ca.SX(_BIG)]
     for c in CONTACT_NAMES:
         col = CONTACT_NAMES.index(c)
         if c not in contacts:
@@ -94,13 +97,19 @@ def domain_period(robot, fm: FloatingModel, d: DomainGait, law: ca.Function,
                         ca.mmin(ca.vertcat(*margin)), hip,
                         robot.torso_angle(xn) - torso_reference)
     name = ident(d.name)
-    return ca.Function(f"domain_period_{name}", [x, s, tau, dt, gains, offset],
-                       [xk, s + dt * ds, u, y, events, dy],
+    core = ca.Function(f"domain_core_{name}", [x, s, zd, dzd, ddzd, ud, tau, dt, gains, offset],
+                       [xk, s + dt * ds, u, y, events, dy], {"cse": True})
+    xm, taum, dtm = ca.MX.sym("x", 2 * nf), ca.MX.sym("tau"), ca.MX.sym("dt")
+    sm, offm = ca.MX.sym("s", len(out.H)), ca.MX.sym("offset", 2 * len(out.H) + 1)
+    gm = ca.MX.sym("gains", law.size1_in(law.n_in() - 1))
+    outs = core(xm, sm, *domain_reference_function(d)(taum), taum, dtm, gm, offm)
+    return ca.Function(f"domain_period_{name}", [xm, sm, taum, dtm, gm, offm], list(outs),
                        ["x", "s", "tau", "dt", "gains", "offset"],
                        ["x_next", "s_next", "u", "y", "events", "dy"])
 
 
-def domain_chunk(period: ca.Function, control_period: float, periods: int) -> ca.Function:
+def domain_chunk(period: ca.Function, control_period: float, periods: int,
+                 suffix: str = "") -> ca.Function:
     """``periods`` control periods in one Function: column k of X, S, TAU is the state
     after period k, column k of OUT stacks (u, y, events) of period k."""
     nx, ns = period.size1_in(0), period.size1_in(1)
@@ -109,11 +118,11 @@ def domain_chunk(period: ca.Function, control_period: float, periods: int) -> ca
     offset = ca.MX.sym("offset", period.size1_in(5))
     xn, sn, u, y, ev, _ = period(acc[:nx], acc[nx:nx + ns], acc[-1], control_period, gains,
                                  offset)
-    one = ca.Function(f"{period.name()}_one", [acc, gains, offset],
+    one = ca.Function(f"{period.name()}_one{suffix}", [acc, gains, offset],
                       [ca.vertcat(xn, sn, acc[-1] + control_period), ca.vertcat(u, y, ev)])
-    many = one.mapaccum(f"{period.name()}_many", periods)
+    many = one.mapaccum(f"{period.name()}_many{suffix}", periods)
     x, s, tau = ca.MX.sym("x", nx), ca.MX.sym("s", ns), ca.MX.sym("tau")
     acc_all, out = many(ca.vertcat(x, s, tau), gains, offset)
-    return ca.Function(f"{period.name()}_chunk", [x, s, tau, gains, offset],
+    return ca.Function(f"{period.name()}_chunk{suffix}", [x, s, tau, gains, offset],
                        [acc_all[:nx, :], acc_all[nx:nx + ns, :], acc_all[-1, :], out],
                        ["x", "s", "tau", "gains", "offset"], ["X", "S", "TAU", "OUT"])
