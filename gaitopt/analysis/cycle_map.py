@@ -172,17 +172,34 @@ class CycleMap:
             {"period": t, "step_length": step}
 
 
+def _damped_step(cmap: CycleMap, xi: np.ndarray, step: np.ndarray, residual: float,
+                 halvings: int = 8) -> np.ndarray:
+    """ξ − α step with α = 1, 1/2, ...: the first whose cycle completes and lowers the
+    residual (the full step if none does: Newton's failure is then reported by its
+    residual or by the fall)."""
+    for k in range(halvings):
+        trial = xi - step / 2 ** k
+        try:
+            P = cmap(trial, False)[0]
+        except SolverError:
+            continue
+        if np.abs(P - trial).max() < residual:
+            return trial
+    return xi - step
+
+
 def analyse_cycle(loop: CycleLoop, settle: int = 5, tol: float = 1e-10, max_iter: int = 20,
                   fd_step: float | None = 1e-5) -> CycleStability:
     """The fixed point of the cycle's map and its multipliers (module docstring); the
-    Newton start is the state after ``settle`` cycles of the loop (SolverError if it
-    falls, or if Newton does not converge).  ``fd_step``: the central differences' step
+    Newton start is the state after ``settle`` cycles of the loop, or after the last cycle
+    it completed if it falls sooner (SolverError if Newton does not converge, or if a
+    Newton step leaves the orbit: a fall inside the map).  ``fd_step``: the central differences' step
     (1e-5: the event instants are located to 1e-13 s, so smaller steps see round-off)."""
     t0 = time.perf_counter()
     cmap = CycleMap(loop)
     run = loop.run(settle)
-    if run.fell:
-        raise SolverError(f"the closed loop falls before its cycle settles: {run.fall_reason}")
+    # an unstable orbit does not settle: Newton then starts from the last cycle the loop
+    # completed (the reference's start if none), and finds the orbit all the same
     z, dz = run.cycle_starts[-1]
     xi = np.r_[z, dz][cmap.index]
     residuals = []
@@ -192,7 +209,7 @@ def analyse_cycle(loop: CycleLoop, settle: int = 5, tol: float = 1e-10, max_iter
         residuals.append(float(np.abs(F).max()))
         if residuals[-1] < tol:
             break
-        xi = xi - np.linalg.solve(J - np.eye(len(xi)), F)
+        xi = _damped_step(cmap, xi, np.linalg.solve(J - np.eye(len(xi)), F), residuals[-1])
     else:
         raise SolverError(f"no fixed point of the cycle map: Newton's residual "
                           f"{residuals[-1]:.2e} after {max_iter} steps")
