@@ -201,6 +201,22 @@ def _domains(s: dict) -> list[str]:
             [[_f(r["speed_target"], ".2f"), r["status"], _f(r["stride_length"], ".4f"),
               _f(r["flight_fraction"], ".3f"), _f(r["friction_required"], ".3f"),
               str(r["iterations"])] for r in sweep["rows"]])
+    loop = d.get("closed_loop")
+    if loop:
+        lines += ["The hybrid closed loop over domains (`gaitopt simulate` on the `-control` "
+                  "gaits):", ""] + _table(
+            ["gait / controller / uncertainty", "steps", "fall", "mean error [rad]",
+             "transitions", "real-time factor"],
+            [[key, f"{r['steps_completed']} of {r['steps_requested']}", r["fall_reason"] or "–",
+              _f(r["mean_tracking_error"], ".4f"), str(r["transitions"]),
+              _f(r["realtime_factor"], ".0f")]
+             for key, r in loop.items() if key != "stability"])
+        st = loop.get("stability")
+        if st:
+            lines += [f"The running orbit under ctc-run: spectral radius "
+                      f"{_f(st['spectral_radius'], '.2e')} "
+                      f"({'stable' if st['stable'] else 'unstable'}), fixed point in "
+                      f"{st['newton_iterations']} Newton steps.", ""]
     k = d.get("kneed-walker-cycle")
     if k:
         lines += [f"The passive kneed walker as two domains (knee locks): {k['status']}, step "

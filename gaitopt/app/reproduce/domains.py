@@ -66,10 +66,86 @@ def domains_stage(ctx: ReproduceContext) -> None:
     if "thesis-walk-double-support" in result:
         rep.figure("domains/thesis-walk-double-support/phases.png",
                    "The thesis robot walking with double support")
+    _closed_loop(ctx, result)
     if not ctx.quick:
         _kneed(ctx, result)
         _sweep(ctx, result)
     ctx.summary["domains"] = result
+
+
+#: The closed loop over domains: (problem, controller, uncertainty case, steps); quick
+#: mode runs the first two for 10 steps.
+CLOSED_LOOP = (("thesis-run-control", "ctc-run", "none", 40),
+               ("thesis-run-control", "smc-run", "40", 40),
+               ("thesis-walk-double-support-control", "ctc", "none", 20),
+               ("rabbit-run-ankle", "ctc-run", "none", 40))
+
+
+def _closed_loop(ctx: ReproduceContext, result: dict) -> None:
+    """The hybrid closed loop over domains on the control references, and the running
+    orbit's multipliers (``gaitopt simulate`` / ``stability`` on kind cycle gaits)."""
+    from gaitopt.analysis.cycle_map import analyse_cycle
+    from gaitopt.app.cycle_sim import run_cycle_simulation, solve_reference
+    from gaitopt.control import Uncertainty, load_controller
+    from gaitopt.control.cycle_loop import CycleLoop
+    from gaitopt.control.settings import SimulationSettings
+    rep, rows, runs = ctx.report, [], {}
+    cases = CLOSED_LOOP[:2] if ctx.quick else CLOSED_LOOP
+    for name, ctl, case, steps in cases:
+        steps = 10 if ctx.quick else steps
+        spec = load_controller(ctx.controllers / f"{ctl}.toml")
+        folder = ctx.folder("domains", f"loop-{name}-{ctl}-{case}")
+        try:
+            s = run_cycle_simulation(spec, str(ctx.problems / f"{name}.toml"),
+                                     Uncertainty.case(case), folder, steps,
+                                     SimulationSettings())
+        except SolverError as exc:
+            rows.append([name, ctl, case, "failed", str(exc)[:60], "", "", ""])
+            continue
+        key = f"{name}/{ctl}/{case}"
+        runs[key] = {k: s[k] for k in ("steps_requested", "steps_completed", "fell",
+                                       "fall_reason", "mean_tracking_error",
+                                       "realtime_factor")}
+        runs[key]["transitions"] = len(s["transitions"])
+        mte = s["mean_tracking_error"]
+        rows.append([name, ctl, case, f"{s['steps_completed']} of {s['steps_requested']}",
+                     s["fall_reason"] or "–", "–" if mte is None else f"{mte:.4f}",
+                     str(len(s["transitions"])), f"{s['realtime_factor']:.0f}"])
+    rep.para("The hybrid closed loop over those domains (`gaitopt simulate` on a kind "
+             "`cycle` gait): in every domain the controller linearises that domain's "
+             "outputs through its constrained dynamics (the thesis's computed torque and "
+             "sliding mode in single support, the joint angles in flight, double support's "
+             "torques nearest the reference's), the true robot's floating-base model is "
+             "integrated, every touchdown and lift-off is located where it happens and "
+             "checked (impulses pushing, inside the friction cone), and the error a reset "
+             "leaves is blended out. The references are the `-control` problems: the feet "
+             "clear of the ground (and friction 0.5 for double support), since the optimal "
+             "gaits above skim it by a millimetre. The error is the mean 1-norm of the "
+             "outputs' errors over the completed steps.")
+    rep.table(["gait", "controller", "uncertainty", "steps", "fall", "mean error [rad]",
+               "transitions", "real-time factor"], rows)
+    if (ctx.out / "domains" / "loop-thesis-run-control-ctc-run-none" / "run.png").is_file():
+        rep.figure("domains/loop-thesis-run-control-ctc-run-none/run.png",
+                   "The thesis robot running under computed torque: the domains, the feet, "
+                   "the tracking error")
+    robot, _, gait = solve_reference(str(ctx.problems / "thesis-run-control.toml"))
+    loop = CycleLoop(robot, load_controller(ctx.controllers / "ctc-run.toml"), gait)
+    try:
+        st = analyse_cycle(loop)
+        runs["stability"] = {"spectral_radius": st.spectral_radius, "stable": st.stable,
+                             "newton_iterations": st.newton_iterations,
+                             "fd_check_absolute_error": st.fd_check_absolute_error}
+        rep.para(f"The running orbit under `ctc-run` (`gaitopt stability`): fixed point in "
+                 f"{st.newton_iterations} Newton steps, spectral radius "
+                 f"{st.spectral_radius:.2e} ({'stable' if st.stable else 'unstable'})"
+                 + (": computed torque at λ = 80 forgets a disturbance within one stride"
+                    if st.spectral_radius < 0.01 else "")
+                 + ". The map's derivative comes from sensitivities through every period, "
+                 f"guard and reset; central differences agree to "
+                 f"{st.fd_check_absolute_error:.1e} (absolute).")
+    except SolverError as exc:
+        rep.para(f"The running orbit's stability: no fixed point ({exc}).")
+    result["closed_loop"] = runs
 
 
 def _kneed(ctx: ReproduceContext, result: dict) -> None:
