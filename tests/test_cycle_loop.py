@@ -221,3 +221,24 @@ def test_the_running_orbits_multipliers_by_sensitivities_match_finite_difference
     assert res.fd_check_relative_error < 1e-5
     assert res.stable and (blend > 0 or 0.05 < res.spectral_radius)
     assert abs(res.step_length - gait.stride_length) < 0.01 * gait.stride_length
+
+
+def test_the_event_scan_and_the_located_checks_agree():
+    """first_event (the loop's vectorised scan of a chunk) and locate's margins are two
+    expressions of the same checks: every row tripped alone trips both; a NaN trips the
+    scan and is reported as non-finite, not as a guard."""
+    from gaitopt.control.cycle_events import _margins, first_event
+    from gaitopt.control.settings import SimulationSettings
+    settings = SimulationSettings()
+    safe = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 0.0])
+    trips = {0: 0.0, 1: -2e-5, 2: -1.0, 3: -1.0, 4: 0.1, 5: 1.5}
+    for row, value in trips.items():
+        ev = np.tile(safe[:, None], (1, 5))
+        ev[row, 3] = value
+        assert first_event(ev, np.zeros(5), settings, 1.0) == 3
+        m = _margins(ev[:, 3:4], [0.0], settings, 1.0)
+        assert [k for k, v in m.items() if v[0] <= 0] == [list(m)[row]]
+    ev = np.tile(safe[:, None], (1, 5))
+    assert first_event(ev, np.array([0, 0, 2.0, 0, 0]), settings, 1.0) == 2   # late
+    ev[4, 1] = np.nan
+    assert first_event(ev, np.zeros(5), settings, 1.0) == 1

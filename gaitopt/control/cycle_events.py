@@ -41,7 +41,8 @@ def first_event(ev: np.ndarray, tau: np.ndarray, settings, late_at: float) -> in
     trips, or None."""
     low = np.array([0.0, -GROUND_TOL, 0.0, 0.0, settings.min_hip_height])[:, None]
     tripped = ((ev[:5] <= low).any(axis=0) | (np.abs(ev[5]) >= settings.max_torso_tilt)
-               | (np.asarray(tau) >= late_at))          # = any margin of _margins <= 0
+               | (np.asarray(tau) >= late_at)           # = any margin of _margins <= 0
+               | ~np.isfinite(ev).all(axis=0))          # or a state gone non-finite
     hits = np.flatnonzero(tripped)
     return int(hits[0]) if len(hits) else None
 
@@ -49,12 +50,15 @@ def first_event(ev: np.ndarray, tau: np.ndarray, settings, late_at: float) -> in
 def locate(period, x, s, tau: float, gains, Tf: float, settings, late_at: float,
            time_tol: float = TIME_TOL) -> tuple[str, float]:
     """Which check trips first inside the period that starts at (x, s, τ), and after how
-    long (Illinois on dt ∈ (0, T_f]; the guard wins a tie with no other)."""
+    long (Illinois on dt ∈ (0, T_f]; the guard wins a tie with no other; ``non_finite``
+    at T_f if the period ends in a non-finite state)."""
     def margins(dt: float) -> dict[str, float]:
         ev = np.asarray(period(x, s, tau, dt, gains)[4]).ravel()
         return {k: float(np.ravel(v)[0]) for k, v in _margins(ev[:, None], [tau + dt], settings,
                                                  late_at).items()}
     end = margins(Tf)
+    if not all(np.isfinite(v) for v in end.values()):
+        return "non_finite", Tf
     best = ("", Tf + 1.0)
     for kind, value in end.items():
         if value > 0:

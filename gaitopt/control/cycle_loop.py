@@ -109,21 +109,15 @@ def design_cycle_eta(spec: ControllerSpec, robot, estimated, gait: CycleGait,
     if given is not None:
         return np.asarray(given, float)
     n, worst = robot.n, np.zeros(robot.n)
+    corners = uncertainty_corners(robot, uncertainty)
     for d in gait.domains:
         if d.contacts != ("stance_foot",):
             continue
         q, dq, ddq = d.z[:, :n].T, d.dz[:, :n].T, d.ddz[:, :n].T
-        for corner in uncertainty_corners(robot, uncertainty):
-            diff = []
-            for k in range(q.shape[1]):
-                tau_c = (np.array(corner.mass_matrix(q[:, k])) @ ddq[:, k]
-                         + np.array(corner.bias(q[:, k], dq[:, k])).ravel()
-                         + np.array(corner.gravity(q[:, k])).ravel())
-                tau_e = (np.array(estimated.mass_matrix(q[:, k])) @ ddq[:, k]
-                         + np.array(estimated.bias(q[:, k], dq[:, k])).ravel()
-                         + np.array(estimated.gravity(q[:, k])).ravel())
-                diff.append(np.abs(tau_c.ravel() - tau_e.ravel()))
-            worst = np.maximum(worst, np.max(diff, axis=0))
+        many = lambda r: np.array(r.inverse_dynamics.map(q.shape[1])(q, dq, ddq))
+        tau_est = many(estimated)
+        for corner in corners:
+            worst = np.maximum(worst, np.abs(many(corner) - tau_est).max(axis=1))
     return spec.eta_safety * worst + spec.eta_floor
 
 
@@ -294,7 +288,8 @@ def _fall_reason(kind: str, d, t: float) -> str:
             "friction": "a contact foot slipped (|F_t| > μ F_n)",
             "hip_height": "the hip dropped too low",
             "torso_angle": "the torso tilted too far",
-            "late": f"the {d.guard.replace('_', '-')} did not come"}[kind]
+            "late": f"the {d.guard.replace('_', '-')} did not come",
+            "non_finite": "the state became non-finite"}[kind]
     return f"{what} in domain {d.name!r} at t = {t:.3f} s"
 
 

@@ -16,7 +16,7 @@ def cycle_gait(nlp, solution, refine: int = 10) -> CycleGait:
         nxt = spec.domains[(i + 1) % len(spec.domains)]
         f = lay.interpolate(v["T"], {"q": v["z"], "dq": v["dz"], "ddq": v["ddz"],
                                      "tau": v["u"]}, refine)
-        t, keep = np.asarray(f["t"]), None
+        t = np.asarray(f["t"])
         keep = np.r_[np.diff(t) > 0, True]
         landing, lifting = edge_feet(d, nxt)
         doms.append(DomainGait(
