@@ -139,6 +139,7 @@ def test_the_thesis_robot_runs_under_computed_torque():
     assert run.mean_tracking_error < 0.01
 
 
+@pytest.mark.slow
 def test_the_thesis_robot_runs_under_computed_torque_with_40_percent_model_errors():
     """§5.3's 40 % case (every parameter of the controller's model 40 % off): 20 strides,
     every transition physical; the error a reset leaves is blended out (without the blend
@@ -154,6 +155,7 @@ def test_the_thesis_robot_runs_under_computed_torque_with_40_percent_model_error
     assert stiff.fell and stiff.steps_completed < 3
 
 
+@pytest.mark.slow
 def test_the_thesis_robot_runs_under_sliding_mode_with_40_percent_model_errors():
     from gaitopt.control import Uncertainty
     robot, nlp, gait = _solved("thesis-run-control")
@@ -205,7 +207,7 @@ def test_an_underactuated_robot_is_refused_computed_torque():
         CycleLoop(robot, load_controller(resolve("ctc-run", "controllers")), gait)
 
 
-@pytest.mark.parametrize("blend", [0.0, 0.3])
+@pytest.mark.parametrize("blend", [0.0, pytest.param(0.3, marks=pytest.mark.slow)])
 def test_the_running_orbits_multipliers_by_sensitivities_match_finite_differences(blend):
     """λ = 20 (not ctc-run's 80, whose DP ~ 1e-6 is below what differences resolve): the
     orbit is stable; Newton converges from the settled state; DP agrees with central
