@@ -111,8 +111,15 @@ def _check_transitions(loop, run):
                 assert imp["normal"] >= -1e-6 * fm.total_mass
                 if imp["normal"] > 1e-6 * fm.total_mass:
                     assert abs(imp["tangential"]) <= mu * imp["normal"]
-        else:
-            assert tr["kind"] == "lift_off" and set(tr["force"].values()) == {0.0}
+            # located where the landing foot reaches the ground (it has tripped: ≤ 0)
+            assert all(-1e-7 < h <= 0 for h in tr["height"].values()), tr["height"]
+        else:   # the lifting foot's normal force: zero where it crossed inside a period;
+            # at a sample instant the new torque's step may take it below zero at once
+            assert tr["kind"] == "lift_off"
+            weight = fm.total_mass * loop.robot.g
+            for f in tr["force"].values():
+                assert f < 1e-3 * weight and (abs(f) < 1e-3 * weight
+                                              or tr["at_sample_instant"]), tr
     # after every edge the new base foot is on the ground (located to 1e-9 s)
     after = np.nonzero(np.r_[False, np.diff(run.domain) != 0])[0]
     assert len(after) == len(run.transitions)

@@ -136,9 +136,14 @@ def edge_function(fm, d) -> ca.Function:
                        ["x"], ["x_plus", "Lam", "V_minus", "V_plus", "P"])
 
 
-def apply_edge(edge, d, x: np.ndarray, friction: float, total_mass: float) -> EdgeOutcome:
+def apply_edge(edge, d, x: np.ndarray, friction: float, total_mass: float,
+               guard: float = 0.0) -> EdgeOutcome:
     """The reset of domain ``d``'s edge at state ``x`` (module docstring), by its
-    :func:`edge_function` ``edge`` (any callable returning its outputs, flattened)."""
+    :func:`edge_function` ``edge`` (any callable returning its outputs, flattened);
+    ``guard``: the guard's value there as the period computed it (the lifting foot's
+    normal force [N], or the landing foot's height [m]), recorded: ≈ 0 where the guard
+    crossed inside a period, below 0 where the held torque's step at a sample instant
+    moved the force through zero at once."""
     x_plus, Lam, V, Vp, P = edge(x)
     V, Vp, P = (np.asarray(a).reshape(2, 2, order="F") for a in (V, Vp, P))
     Lam = np.asarray(Lam).ravel()
@@ -160,10 +165,11 @@ def apply_edge(edge, d, x: np.ndarray, friction: float, total_mass: float) -> Ed
             elif ln > floor and abs(lt) > friction * ln:
                 problems.append(f"the {c.replace('_', ' ')} slipped at the impact "
                                 f"(|Λ_t|/Λ_n = {abs(lt) / ln:.3g} > μ = {friction:g})")
+        record["height"] = {c: float(guard) for c in d.landing}
         kind = "touchdown"
     else:
         kind = "lift_off" if d.guard == "lift_off" else d.guard
-        record["force"] = {c: 0.0 for c in d.lifting}
+        record["force"] = {c: float(guard) for c in d.lifting}
     for c in CONTACT_NAMES:
         if c in d.impact_contacts or (c in d.contacts and c not in d.lifting):
             continue

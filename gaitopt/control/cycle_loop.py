@@ -247,13 +247,15 @@ class CycleLoop:
             if kind != "guard":
                 fell, reason = True, _fall_reason(kind, d, t + dt)
                 break
-            xe = period(x, s, tau, dt, self.gains)[0]
+            located = period(x, s, tau, dt, self.gains)
+            xe = located[0]
             t += dt
             nxt = (i + 1) % len(g.domains)
             out: EdgeOutcome = apply_edge(self.edge_calls[i], d, xe, self.settings.friction,
-                                          self.plant.total_mass)
+                                          self.plant.total_mass, located[4][0])
             transitions.append({"t": t, "from": d.name, "to": g.domains[nxt].name,
-                                "kind": out.kind, "step": done + 1, **out.record})
+                                "kind": out.kind, "step": done + 1,
+                                "at_sample_instant": dt == 0.0, **out.record})
             T.append(np.array([t]))
             X.append(out.x[None, :])
             U.append(np.zeros((1, m)))
